@@ -1,0 +1,51 @@
+"""jaxdelay: certified H∞ output-feedback design and batched analysis for LPV time-delay systems.
+
+Implements and extends Parlakci (2023), "Robust static output feedback H∞ controller design for
+linear parameter-varying time delay systems", Circuits, Systems, and Signal Processing.
+
+``import jaxdelay`` stays light: cvxpy and matplotlib load only when a function that needs them
+is called. The library never switches JAX's float64 mode on; call
+``jax.config.update("jax_enable_x64", True)`` yourself (the CLI and the tests do).
+"""
+from __future__ import annotations
+
+import importlib
+
+from .errors import InputError, SolverFailure
+from ._system import (
+    System, Vertex, ClosedLoop, closed_loop, closed_loop_batch, augment, dof_to_Fbar, Fbar_to_dof,
+    is_collapsed_to_sof, load_system, make_system, from_dict,
+)
+
+__version__ = "0.1.0"
+
+# name -> module, imported on first access (keeps cvxpy / matplotlib out of `import jaxdelay`)
+_LAZY = {
+    "spectral_abscissa": "jaxdelay.batched",
+    "rightmost_roots": "jaxdelay.batched",
+    "hinf_norm": "jaxdelay.batched",
+    "simulate": "jaxdelay.batched",
+    "SimulationResult": "jaxdelay.batched",
+    "Certificate": "jaxdelay.certificate",
+    "load_certificate": "jaxdelay.certificate",
+    "save_certificate": "jaxdelay.certificate",
+    "verify": "jaxdelay.verify",
+    "VerificationReport": "jaxdelay.verify",
+    "omega": "jaxdelay.lmi.conditions",
+    "analyze": "jaxdelay.lmi.analysis",
+    "min_gamma": "jaxdelay.lmi.analysis",
+    "max_h": "jaxdelay.lmi.analysis",
+    "design": "jaxdelay.synthesis",
+}
+
+__all__ = [
+    "InputError", "SolverFailure", "System", "Vertex", "ClosedLoop", "closed_loop", "closed_loop_batch",
+    "augment", "dof_to_Fbar", "Fbar_to_dof", "is_collapsed_to_sof", "load_system", "make_system",
+    "from_dict", *_LAZY,
+]
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'jaxdelay' has no attribute {name!r}")

@@ -1,0 +1,2 @@
+from jaxdelay.cli import main
+main()

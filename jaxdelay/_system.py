@@ -1,0 +1,354 @@
+"""The polytopic LPV time-delay plant (Parlakci 2023, eqs. 1-4), its closed loops and its DOF augmentation.
+
+A :class:`System` holds the vertex matrices stacked on a leading axis, so a batch of systems or of
+gains is one ``vmap``. Every function here uses only ``@``, ``+`` and transposes, so the same code
+serves NumPy arrays (the verifier), exact ``Fraction`` object arrays, JAX arrays and cvxpy
+expressions.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import jax
+
+from .errors import InputError
+
+MATRIX_NAMES = ("A", "Ah", "Bw", "Bu", "Cz", "Du", "Dzw", "Cy", "Dyw")
+REQUIRED = ("A", "Ah", "Bw", "Bu", "Cz", "Cy")
+# Expected shape of each matrix in terms of the dimensions n (states), m (inputs), p (measured
+# outputs), q (disturbances), r (controlled outputs).
+SHAPES = {
+    "A": ("n", "n"), "Ah": ("n", "n"), "Bw": ("n", "q"), "Bu": ("n", "m"),
+    "Cz": ("r", "n"), "Du": ("r", "m"), "Dzw": ("r", "q"), "Cy": ("p", "n"), "Dyw": ("p", "q"),
+}
+# The products whose two sides must not both vary for the vertex LMIs to be affine in alpha.
+PRODUCTS = (("Bu", "Cy"), ("Bu", "Dyw"), ("Du", "Cy"), ("Du", "Dyw"))
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class System:
+    """Polytopic LPV plant with a state delay; each field has shape (N_vertices, rows, cols).
+
+    ẋ = A x + A_h x(t-h) + B_w w + B_u u,  z = C_z x + D_u u + D_zw w,  y = C_y x + D_yw w,
+    every matrix the same convex combination of its vertex values (paper eq. 4).
+    """
+
+    A: Any
+    Ah: Any
+    Bw: Any
+    Bu: Any
+    Cz: Any
+    Du: Any
+    Dzw: Any
+    Cy: Any
+    Dyw: Any
+    name: str = dataclasses.field(default="", metadata=dict(static=True))
+    description: str = dataclasses.field(default="", metadata=dict(static=True))
+
+    @property
+    def n_vertices(self) -> int:
+        return self.A.shape[-3]
+
+    @property
+    def n(self) -> int:
+        return self.A.shape[-1]
+
+    @property
+    def m(self) -> int:
+        return self.Bu.shape[-1]
+
+    @property
+    def p(self) -> int:
+        return self.Cy.shape[-2]
+
+    @property
+    def q(self) -> int:
+        return self.Bw.shape[-1]
+
+    @property
+    def r(self) -> int:
+        return self.Cz.shape[-2]
+
+    def matrices(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in MATRIX_NAMES}
+
+    def vertex(self, i: int) -> "Vertex":
+        return Vertex(**{k: getattr(self, k)[i] for k in MATRIX_NAMES})
+
+    def vertices(self) -> list["Vertex"]:
+        return [self.vertex(i) for i in range(self.n_vertices)]
+
+    def at(self, alpha) -> "Vertex":
+        """The plant at convex weights ``alpha`` (shape (..., N)); broadcasts over leading axes."""
+        alpha = np.asarray(alpha) if not isinstance(alpha, jax.Array) else alpha
+        return Vertex(**{k: _combine(alpha, getattr(self, k)) for k in MATRIX_NAMES})
+
+    def varying(self) -> dict[str, bool]:
+        """Which matrices differ between vertices."""
+        out = {}
+        for k in MATRIX_NAMES:
+            M = np.asarray(getattr(self, k))
+            out[k] = bool(M.shape[0] > 1 and not np.all(M == M[:1]))
+        return out
+
+    def non_affine_products(self) -> list[str]:
+        """Products X·F·Y of the closed loop whose two sides both vary with the parameter.
+
+        When this list is not empty, the closed-loop matrices are not affine in the convex
+        weights, and LMIs at the vertices are not a proof for the interior of the polytope.
+        """
+        v = self.varying()
+        return [f"{a}·F·{b}" for a, b in PRODUCTS if v[a] and v[b]]
+
+
+def _combine(alpha, M):
+    return (alpha[..., :, None, None] * M).sum(axis=-3)
+
+
+class Vertex(NamedTuple):
+    """The plant matrices at one point of the polytope."""
+
+    A: Any
+    Ah: Any
+    Bw: Any
+    Bu: Any
+    Cz: Any
+    Du: Any
+    Dzw: Any
+    Cy: Any
+    Dyw: Any
+
+
+class ClosedLoop(NamedTuple):
+    """ẋ = A x + Ah x(t-h) + B w,  z = C x + D w  (paper eq. 6)."""
+
+    A: Any
+    Ah: Any
+    B: Any
+    C: Any
+    D: Any
+
+
+def closed_loop(v, F) -> ClosedLoop:
+    """Close u = F y around a vertex (or a stacked System, or cvxpy/JAX matrices): paper eq. (6).
+
+    A_c = A + B_u F C_y, B_c = B_w + B_u F D_yw, C_c = C_z + D_u F C_y, D_c = D_zw + D_u F D_yw.
+    """
+    BuF = v.Bu @ F
+    DuF = v.Du @ F
+    return ClosedLoop(v.A + BuF @ v.Cy, v.Ah, v.Bw + BuF @ v.Dyw, v.Cz + DuF @ v.Cy, v.Dzw + DuF @ v.Dyw)
+
+
+def closed_loop_batch(system: System, F):
+    """Closed loops of every vertex for a batch of gains F of shape (..., m, p) (NumPy or JAX).
+
+    Returns a :class:`ClosedLoop` whose fields have shape (..., N_vertices, rows, cols).
+    """
+    xp = jax.numpy if isinstance(F, jax.Array) else np
+    F = xp.asarray(F)[..., None, :, :]
+    mats = {k: xp.asarray(getattr(system, k)) for k in MATRIX_NAMES}
+    cl = closed_loop(Vertex(**mats), F)
+    shape = cl.A.shape[:-2]
+    return ClosedLoop(*(xp.broadcast_to(M, shape + M.shape[-2:]) for M in cl))
+
+
+# ---------------------------------------------------------------------------------------------
+# Dynamic output feedback by augmentation (paper Section 3.2; NOTES.md)
+
+
+def augment(system: System, nc: int) -> System:
+    """The augmented plant of order n + nc on which a DOF controller is a static gain F̄.
+
+    Ā = diag(A, 0), Ā_h = diag(A_h, 0), B̄_u = diag(B_u, I), C̄_y = diag(C_y, I), B̄_w = [B_w; 0],
+    D̄_yw = [D_yw; 0], C̄_z = [C_z, 0], D̄_u = [D_u, 0], D̄_zw = D_zw (paper eq. 23/26).
+    """
+    if int(nc) != nc or nc < 0:
+        raise InputError(f"controller order nc must be an integer >= 0, got {nc}", field="nc")
+    nc = int(nc)
+    N, n, m, p, q, r = system.n_vertices, system.n, system.m, system.p, system.q, system.r
+    M = {k: np.asarray(getattr(system, k), dtype=float) for k in MATRIX_NAMES}
+
+    def diag(X, Y):
+        out = np.zeros((N, X.shape[1] + Y.shape[1], X.shape[2] + Y.shape[2]))
+        out[:, : X.shape[1], : X.shape[2]] = X
+        out[:, X.shape[1]:, X.shape[2]:] = Y
+        return out
+
+    Z = lambda a, b: np.zeros((N, a, b))
+    I = np.broadcast_to(np.eye(nc), (N, nc, nc))
+    return System(
+        A=diag(M["A"], Z(nc, nc)), Ah=diag(M["Ah"], Z(nc, nc)),
+        Bw=np.concatenate([M["Bw"], Z(nc, q)], axis=1),
+        Bu=diag(M["Bu"], I), Cz=np.concatenate([M["Cz"], Z(r, nc)], axis=2),
+        Du=np.concatenate([M["Du"], Z(r, nc)], axis=2), Dzw=M["Dzw"].copy(),
+        Cy=diag(M["Cy"], I), Dyw=np.concatenate([M["Dyw"], Z(nc, q)], axis=1),
+        name=f"{system.name} (augmented, nc={nc})", description=system.description,
+    )
+
+
+def dof_to_Fbar(Ac, Bc, Cc, Dc):
+    """F̄ = [[D_c, C_c], [B_c, A_c]], the static gain of the augmented plant."""
+    return np.block([[np.asarray(Dc, float), np.asarray(Cc, float)],
+                     [np.asarray(Bc, float), np.asarray(Ac, float)]])
+
+
+def Fbar_to_dof(Fbar, m: int, p: int) -> dict[str, np.ndarray]:
+    """Read (A_c, B_c, C_c, D_c) back from F̄ (NOTES.md: D_c = F̄[:m,:p], C_c = F̄[:m,p:], ...)."""
+    Fbar = np.asarray(Fbar, float)
+    return {"Ac": Fbar[m:, p:], "Bc": Fbar[m:, :p], "Cc": Fbar[:m, p:], "Dc": Fbar[:m, :p]}
+
+
+def is_collapsed_to_sof(Fbar, m: int, p: int, rtol: float = 1e-9) -> bool:
+    """True when B_c = C_c = 0: the DOF controller acts as the static gain D_c (paper Remark 1)."""
+    k = Fbar_to_dof(Fbar, m, p)
+    scale = max(1.0, float(np.abs(Fbar).max()))
+    return bool(np.abs(k["Bc"]).max(initial=0) <= rtol * scale and np.abs(k["Cc"]).max(initial=0) <= rtol * scale)
+
+
+# ---------------------------------------------------------------------------------------------
+# Construction, validation and loading
+
+
+def make_system(source: str = "<input>", name: str = "", description: str = "", vertices=None, **common) -> System:
+    """Build a :class:`System` from top-level matrices and optional per-vertex overrides.
+
+    Shapes are read from the matrices and checked against each other; errors name the source,
+    the vertex and the matrix.
+    """
+    vertices = list(vertices) if vertices else [{}]
+    if not vertices:
+        vertices = [{}]
+    unknown = set(common) - set(MATRIX_NAMES)
+    if unknown:
+        raise InputError(f"unknown matrix {sorted(unknown)[0]!r}; expected one of {', '.join(MATRIX_NAMES)}", source, sorted(unknown)[0])
+    per_vertex: list[dict[str, np.ndarray]] = []
+    for i, ov in enumerate(vertices, start=1):
+        if not isinstance(ov, dict):
+            raise InputError("each [[vertices]] entry must be a table of matrices", source, f"vertices[{i}]")
+        bad = set(ov) - set(MATRIX_NAMES)
+        if bad:
+            k = sorted(bad)[0]
+            raise InputError(f"unknown matrix {k!r} in vertex {i}; expected one of {', '.join(MATRIX_NAMES)}", source, f"vertices[{i}].{k}")
+        mats = {}
+        for k in MATRIX_NAMES:
+            if k in ov:
+                mats[k] = _as_matrix(ov[k], source, f"vertices[{i}].{k}" if len(vertices) > 1 or k not in common else k, k, i, len(vertices))
+            elif k in common:
+                mats[k] = _as_matrix(common[k], source, k, k, None, len(vertices))
+        for k in REQUIRED:
+            if k not in mats:
+                where = f" of vertex {i}" if len(vertices) > 1 else ""
+                raise InputError(f"required matrix {k}{where} is missing (give it at top level or in every [[vertices]] table)", source, k)
+        per_vertex.append(mats)
+
+    # dimensions from the first vertex's required matrices
+    first = per_vertex[0]
+    dims = {"n": first["A"].shape[0], "m": first["Bu"].shape[1], "p": first["Cy"].shape[0],
+            "q": first["Bw"].shape[1], "r": first["Cz"].shape[0]}
+    for i, mats in enumerate(per_vertex, start=1):
+        for k in ("Du", "Dzw", "Dyw"):
+            if k not in mats:
+                mats[k] = np.zeros(tuple(dims[d] for d in SHAPES[k]))
+        for k in MATRIX_NAMES:
+            expected = tuple(dims[d] for d in SHAPES[k])
+            if mats[k].shape != expected:
+                where = f" of vertex {i}" if len(per_vertex) > 1 else ""
+                sym = "×".join(SHAPES[k])
+                raise InputError(
+                    f"Incompatible dimensions of {k} matrix{where}: expected {expected[0]}×{expected[1]} ({sym}, from A, Bu, Cy, Bw, Cz) "
+                    f"but found {mats[k].shape[0]}×{mats[k].shape[1]}", source, k)
+    stacked = {k: np.stack([mats[k] for mats in per_vertex]) for k in MATRIX_NAMES}
+    return System(**stacked, name=name, description=description)
+
+
+def _as_matrix(value, source, field, name, vertex, nv) -> np.ndarray:
+    where = f" of vertex {vertex}" if vertex is not None and nv > 1 else ""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [[value]]
+    if not isinstance(value, (list, tuple, np.ndarray)) or len(value) == 0:
+        raise InputError(f"{name}{where} must be a non-empty list of rows, like [[1.0, 0.0], [0.0, 1.0]]", source, field)
+    rows = []
+    for j, row in enumerate(value):
+        if isinstance(row, (int, float)) and not isinstance(row, bool):
+            row = [row]
+        if not isinstance(row, (list, tuple, np.ndarray)):
+            raise InputError(f"row {j + 1} of {name}{where} is not a list of numbers", source, field)
+        for x in row:
+            if isinstance(x, bool) or not isinstance(x, (int, float, np.floating, np.integer)):
+                raise InputError(f"{name}{where} has a non-numeric entry {x!r}", source, field)
+        rows.append([float(x) for x in row])
+    widths = {len(r) for r in rows}
+    if len(widths) != 1 or 0 in widths:
+        raise InputError(f"{name}{where} has rows of different lengths {sorted(widths)}", source, field)
+    M = np.array(rows, dtype=float)
+    if not np.all(np.isfinite(M)):
+        raise InputError(f"{name}{where} contains NaN or Inf", source, field)
+    return M
+
+
+def from_dict(data: dict, source: str = "<input>") -> System:
+    """A System from the contract's TOML layout, already parsed into a dict."""
+    if not isinstance(data, dict):
+        raise InputError("a system must be a table of matrices", source)
+    data = dict(data)
+    name = data.pop("name", "")
+    description = data.pop("description", "")
+    if not isinstance(name, str):
+        raise InputError("name must be a string", source, "name")
+    if not isinstance(description, str):
+        raise InputError("description must be a string", source, "description")
+    vertices = data.pop("vertices", None)
+    if vertices is not None and (not isinstance(vertices, list) or len(vertices) == 0):
+        raise InputError("vertices must be a non-empty array of tables ([[vertices]])", source, "vertices")
+    return make_system(source=source, name=name or Path(source).stem, description=description, vertices=vertices, **data)
+
+
+def load_system(spec: str | Path) -> System:
+    """Load a system file (TOML, see the contract) or a built-in ``paper:1``, ``paper:2``, ``paper:3``."""
+    spec_s = str(spec)
+    if spec_s.startswith("paper:"):
+        key = spec_s.split(":", 1)[1]
+        if key not in ("1", "2", "3"):
+            raise InputError(f"unknown built-in system {spec_s!r}; the paper's examples are paper:1, paper:2, paper:3", spec_s)
+        text = resources.files("jaxdelay").joinpath("data", f"paper{key}.toml").read_text()
+        return from_dict(tomllib.loads(text), source=spec_s)
+    path = Path(spec_s)
+    if not path.exists():
+        raise InputError("system file not found (give a TOML file or paper:1, paper:2, paper:3)", spec_s)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read system file: {e.__class__.__name__}", spec_s) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"not valid TOML ({e})", spec_s) from None
+    return from_dict(data, source=spec_s)
+
+
+def system_to_toml(system: System) -> str:
+    """Write a System in the contract's TOML format (one [[vertices]] table per vertex)."""
+    def mat(M):
+        return "[" + ", ".join("[" + ", ".join(repr(float(x)) for x in row) + "]" for row in np.asarray(M)) + "]"
+    lines = [f"name = {system.name!r}".replace("'", '"')]
+    for i in range(system.n_vertices):
+        lines.append("\n[[vertices]]")
+        for k in MATRIX_NAMES:
+            lines.append(f"{k} = {mat(getattr(system, k)[i])}")
+    return "\n".join(lines) + "\n"
+
+
+def gain_shape_error(F, m, p, what="F") -> str | None:
+    F = np.asarray(F)
+    if F.ndim != 2 or F.shape != (m, p):
+        return f"{what} must be {m}×{p} (inputs × measured outputs), got shape {'×'.join(map(str, F.shape))}"
+    if not np.all(np.isfinite(F)):
+        return f"{what} contains NaN or Inf"
+    return None

@@ -1,0 +1,244 @@
+"""Certificate files (contract: ``jaxdelay.certificate/1``): reading, writing, and what they claim.
+
+A certificate claims that the LMI of Theorem 1 (or Corollary 1, or their DOF versions on the
+augmented plant) holds with the stored P, Q, R, S, gain, h_max, d and γ. It proves nothing by
+itself: :func:`jaxdelay.verify.verify` checks it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+from ._system import System, augment, dof_to_Fbar, Fbar_to_dof
+
+FORMAT = "jaxdelay.certificate/1"
+CONDITIONS = ("theorem1", "corollary1", "theorem2", "corollary2")
+
+
+@dataclasses.dataclass
+class Certificate:
+    """A claimed LMI certificate. ``controller`` is ``{"kind": "sof", "F": ...}`` or
+    ``{"kind": "dof", "nc": k, "Ac": .., "Bc": .., "Cc": .., "Dc": ..}``."""
+
+    condition: str
+    h_max: float
+    d: float | None
+    gamma: float
+    controller: dict
+    P: np.ndarray
+    Q: np.ndarray | None
+    R: np.ndarray
+    S: np.ndarray
+    extra: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def is_dof(self) -> bool:
+        return self.controller.get("kind") == "dof"
+
+    @property
+    def nc(self) -> int:
+        return int(self.controller.get("nc", 0)) if self.is_dof else 0
+
+    @property
+    def uses_rate_bound(self) -> bool:
+        """Theorem 1/2 (delay-rate bound d, Q term) rather than Corollary 1/2."""
+        return self.condition in ("theorem1", "theorem2")
+
+    def gain(self) -> np.ndarray:
+        """The static gain closing the loop: F for SOF, F̄ = [[Dc, Cc], [Bc, Ac]] for DOF."""
+        c = self.controller
+        if self.is_dof:
+            return dof_to_Fbar(c["Ac"], c["Bc"], c["Cc"], c["Dc"])
+        return np.asarray(c["F"], dtype=float)
+
+    def plant(self, system: System) -> System:
+        """The plant the LMI is written for: the system itself, or its augmentation for DOF."""
+        return augment(system, self.nc) if self.is_dof else system
+
+    def to_dict(self) -> dict:
+        c = {k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in self.controller.items()}
+        out = {
+            "format": FORMAT, "condition": self.condition, "h_max": float(self.h_max),
+            "d": None if self.d is None else float(self.d), "gamma": float(self.gamma), "controller": c,
+            "P": _mat_list(self.P), "Q": None if self.Q is None else _mat_list(self.Q),
+            "R": _mat_list(self.R), "S": _mat_list(self.S),
+        }
+        for k, v in self.extra.items():
+            if k not in out:
+                out[k] = v
+        return out
+
+
+def _mat_list(M):
+    return np.asarray(M, dtype=float).tolist()
+
+
+def sof_controller(F) -> dict:
+    return {"kind": "sof", "F": np.asarray(F, dtype=float)}
+
+
+def dof_controller(Fbar, m: int, p: int) -> dict:
+    Fbar = np.asarray(Fbar, dtype=float)
+    parts = Fbar_to_dof(Fbar, m, p)
+    return {"kind": "dof", "nc": int(Fbar.shape[0] - m), **parts}
+
+
+def condition_name(dof: bool, rate_bound: bool) -> str:
+    return ("theorem" if rate_bound else "corollary") + ("2" if dof else "1")
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def from_dict(data: Any, source: str = "<certificate>") -> Certificate:
+    """Parse and check a certificate's structure (shapes against each other, finiteness)."""
+    if not isinstance(data, dict):
+        raise InputError("a certificate must be a JSON object", source)
+    fmt = data.get("format", FORMAT)
+    if fmt != FORMAT:
+        raise InputError(f"unsupported format {fmt!r}; expected {FORMAT!r}", source, "format")
+    cond = data.get("condition")
+    if cond not in CONDITIONS:
+        raise InputError(f"condition must be one of {', '.join(CONDITIONS)}, got {cond!r}", source, "condition")
+    h_max = _scalar(data, "h_max", source, positive=True)
+    gamma = _scalar(data, "gamma", source, positive=True)
+    d = data.get("d")
+    rate = cond in ("theorem1", "theorem2")
+    if rate:
+        d = _scalar(data, "d", source, positive=False)
+        if d < 0:
+            raise InputError(f"d must be >= 0 (a bound on the delay rate), got {d}", source, "d")
+    elif d is not None:
+        raise InputError(f"d must be null for {cond} (it covers any delay rate); use theorem1/theorem2 with a rate bound", source, "d")
+    ctrl = data.get("controller")
+    if not isinstance(ctrl, dict) or ctrl.get("kind") not in ("sof", "dof"):
+        raise InputError('controller must be {"kind": "sof", "F": [[...]]} or {"kind": "dof", "nc": .., "Ac": .., "Bc": .., "Cc": .., "Dc": ..}', source, "controller")
+    if ctrl["kind"] == "sof":
+        if cond not in ("theorem1", "corollary1"):
+            raise InputError(f"an SOF controller goes with theorem1 or corollary1, not {cond}", source, "condition")
+        controller = {"kind": "sof", "F": _matrix(ctrl.get("F"), source, "controller.F")}
+    else:
+        if cond not in ("theorem2", "corollary2"):
+            raise InputError(f"a DOF controller goes with theorem2 or corollary2, not {cond}", source, "condition")
+        nc = ctrl.get("nc")
+        if isinstance(nc, bool) or not isinstance(nc, int) or nc < 0:
+            raise InputError(f"controller.nc must be an integer >= 0, got {nc!r}", source, "controller.nc")
+        controller = {"kind": "dof", "nc": nc}
+        for k in ("Ac", "Bc", "Cc", "Dc"):
+            controller[k] = _matrix(ctrl.get(k), source, f"controller.{k}", allow_empty=(nc == 0 and k != "Dc"))
+        Dc = controller["Dc"]
+        m, p = Dc.shape
+        want = {"Ac": (nc, nc), "Bc": (nc, p), "Cc": (m, nc)}
+        for k, shp in want.items():
+            if nc == 0:
+                controller[k] = np.zeros(shp)
+            elif controller[k].shape != shp:
+                raise InputError(f"expected {shp[0]}×{shp[1]} (from nc={nc} and Dc {m}×{p}) but found {controller[k].shape[0]}×{controller[k].shape[1]}", source, f"controller.{k}")
+    mats = {}
+    for k in ("P", "R", "S"):
+        mats[k] = _matrix(data.get(k), source, k)
+    if rate:
+        mats["Q"] = _matrix(data.get("Q"), source, "Q")
+    else:
+        if data.get("Q") is not None:
+            raise InputError(f"Q must be null for {cond} (Corollary 1/2 has no Q term)", source, "Q")
+        mats["Q"] = None
+    N = mats["P"].shape[0]
+    for k in ("P", "Q", "R", "S"):
+        M = mats[k]
+        if M is None:
+            continue
+        if M.shape[0] != M.shape[1]:
+            raise InputError(f"{k} must be square, found {M.shape[0]}×{M.shape[1]}", source, k)
+        if M.shape[0] != N:
+            raise InputError(f"{k} is {M.shape[0]}×{M.shape[1]} but P is {N}×{N}", source, k)
+    known = {"format", "condition", "h_max", "d", "gamma", "controller", "P", "Q", "R", "S"}
+    extra = {k: v for k, v in data.items() if k not in known}
+    return Certificate(cond, h_max, None if not rate else d, gamma, controller, mats["P"], mats["Q"], mats["R"], mats["S"], extra)
+
+
+def _scalar(data, key, source, positive):
+    v = data.get(key)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InputError(f"{key} must be a number, got {v!r}", source, key)
+    v = float(v)
+    if not math.isfinite(v):
+        raise InputError(f"{key} must be finite, got {v}", source, key)
+    if positive and v <= 0:
+        raise InputError(f"{key} must be > 0, got {v}", source, key)
+    return v
+
+
+def _matrix(v, source, field, allow_empty=False) -> np.ndarray:
+    if allow_empty and (v is None or v == [] or v == [[]]):
+        return np.zeros((0, 0))
+    if not isinstance(v, list) or not v or not all(isinstance(r, list) and r for r in v):
+        raise InputError("must be a matrix (a non-empty list of non-empty rows)", source, field)
+    if len({len(r) for r in v}) != 1:
+        raise InputError("rows of different lengths", source, field)
+    for r in v:
+        for x in r:
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise InputError(f"non-numeric entry {x!r}", source, field)
+    M = np.array(v, dtype=float)
+    if not np.all(np.isfinite(M)):
+        raise InputError("contains NaN or Inf", source, field)
+    return M
+
+
+def load_certificate(path: str | Path) -> Certificate:
+    p = Path(path)
+    if not p.exists():
+        raise InputError("certificate file not found", str(p))
+    try:
+        data = json.loads(p.read_text())
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read certificate: {e.__class__.__name__}", str(p)) from None
+    except json.JSONDecodeError as e:
+        raise InputError(f"not valid JSON ({e.msg} at line {e.lineno} column {e.colno})", str(p)) from None
+    return from_dict(data, source=str(p))
+
+
+def save_certificate(cert: Certificate, path: str | Path) -> Path:
+    """Write atomically (temporary file in the same folder, then rename): never half a file."""
+    return atomic_write_text(path, json.dumps(_jsonable(cert.to_dict()), indent=1) + "\n")
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=str(p.parent or Path(".")))
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return p
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj

@@ -1,0 +1,56 @@
+"""The ``jaxdelay`` command line (contract: exit 0 certified/success, 1 not certified, 2 bad input).
+
+Each command lives in its own module of this package and registers itself on :data:`main`.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+from ._common import run_guarded
+
+COMMANDS = ("verify", "analyze", "design", "reproduce", "sweep", "plot", "simulate", "bench")
+
+
+class _LazyGroup(click.Group):
+    """Imports a command's module only when that command runs (or when help lists it)."""
+
+    def list_commands(self, ctx):
+        return list(COMMANDS)
+
+    def get_command(self, ctx, name):
+        if name not in COMMANDS:
+            return None
+        try:
+            mod = importlib.import_module(f"jaxdelay.cli._{name}")
+        except ModuleNotFoundError as e:
+            if e.name == f"jaxdelay.cli._{name}":
+                return None
+            raise
+        return getattr(mod, "command")
+
+
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@click.option("--debug", is_flag=True, help="Show full tracebacks instead of one-line errors.")
+@click.version_option(package_name="jaxdelay")
+@click.pass_context
+def _group(ctx, debug):
+    """Certified H∞ output-feedback design and analysis for LPV time-delay systems.
+
+    SYSTEM arguments are TOML system files or the paper's examples paper:1, paper:2, paper:3.
+    Exit codes: 0 success / certified, 1 ran fine but not certified, 2 bad input or usage.
+    """
+    ctx.ensure_object(dict)
+    ctx.obj["debug"] = debug
+
+
+def main(argv=None):
+    """Console entry point: float64 on, one-line errors, contract exit codes."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in argv
+    return run_guarded(lambda: _group.main(args=argv, prog_name="jaxdelay", standalone_mode=False), debug)

@@ -1,0 +1,130 @@
+"""Shared pieces of the CLI: error guard, JSON output, matrix-literal parsing, option types."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import click
+import numpy as np
+
+from ..errors import InputError, SolverFailure
+
+
+def run_guarded(fn, debug: bool = False) -> int:
+    """Run a click main; map errors to the contract's exit codes and one-line messages."""
+    try:
+        rv = fn()
+        code = rv if isinstance(rv, int) else 0
+    except InputError as e:
+        if debug:
+            raise
+        click.echo(f"error: {e}", err=True)
+        code = 2
+    except click.exceptions.Exit as e:
+        code = e.exit_code
+    except click.exceptions.Abort:
+        click.echo("error: aborted", err=True)
+        code = 130
+    except click.ClickException as e:
+        if debug:
+            raise
+        msg = e.format_message()
+        if isinstance(e, click.UsageError) and e.ctx is not None:
+            msg = f"{msg} (see '{e.ctx.command_path} --help')"
+        click.echo(f"error: {msg}", err=True)
+        code = 2 if isinstance(e, click.UsageError) else e.exit_code
+    except SolverFailure as e:
+        if debug:
+            raise
+        click.echo(f"error: solver failure: {e}", err=True)
+        code = 1
+    except KeyboardInterrupt:
+        click.echo("error: interrupted", err=True)
+        code = 130
+    except Exception as e:  # an internal bug: still one line, unless --debug
+        if debug:
+            raise
+        click.echo(f"error: internal error ({e.__class__.__name__}: {e}); rerun with --debug for a traceback", err=True)
+        code = 3
+    sys.exit(code)
+
+
+def emit_json(obj) -> None:
+    """Print one JSON object on stdout (NaN/Inf written as null, numpy types converted)."""
+    click.echo(json.dumps(to_jsonable(obj)))
+
+
+def to_jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def parse_matrix(text: str, field: str = "--gain") -> np.ndarray:
+    """A matrix literal like '[[-7.1, 0.45]]' (a JSON list of rows)."""
+    try:
+        val = json.loads(text)
+    except json.JSONDecodeError:
+        raise InputError(f"not a matrix literal (write it as a list of rows, like '[[-7.1, 0.45]]'): {text!r}", field=field) from None
+    if isinstance(val, (int, float)) and not isinstance(val, bool):
+        val = [[val]]
+    if not isinstance(val, list) or not val or not all(isinstance(r, list) and r for r in val):
+        raise InputError(f"not a matrix literal (write it as a list of rows, like '[[-7.1, 0.45]]'): {text!r}", field=field)
+    if len({len(r) for r in val}) != 1:
+        raise InputError("rows of different lengths", field=field)
+    try:
+        M = np.array(val, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("matrix entries must be numbers", field=field) from None
+    if not np.all(np.isfinite(M)):
+        raise InputError("matrix contains NaN or Inf", field=field)
+    return M
+
+
+def positive_float(name: str):
+    def cb(ctx, param, value):
+        if value is None:
+            return None
+        if not math.isfinite(value) or value <= 0:
+            raise InputError(f"must be a finite number > 0, got {value}", field=name)
+        return value
+    return cb
+
+
+def nonneg_float(name: str):
+    def cb(ctx, param, value):
+        if value is None:
+            return None
+        if not math.isfinite(value) or value < 0:
+            raise InputError(f"must be a finite number >= 0, got {value}", field=name)
+        return value
+    return cb
+
+
+def check_writable(path: str | None, field: str = "--out") -> Path | None:
+    """Fail early (exit 2) when an output file cannot be written."""
+    if path is None:
+        return None
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise InputError("is a folder; give a file name", str(p), field)
+    if not parent.exists():
+        raise InputError(f"folder {str(parent)!r} does not exist", str(p), field)
+    import os
+    if not os.access(parent, os.W_OK):
+        raise InputError(f"folder {str(parent)!r} is not writable", str(p), field)
+    return p
