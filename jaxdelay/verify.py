@@ -1,0 +1,202 @@
+"""The independent verifier: is a certificate a proof?
+
+Given a plant and a certificate, it checks P, Q, R, S > 0 and Ω < 0 at every vertex
+(Parlakci 2023, eq. 8 / 19 / 25 / 27 via :func:`jaxdelay.lmi.conditions.omega`), with no solver
+involved. The decision is made in exact rational arithmetic on the stored (rounded) numbers: every
+float is a dyadic rational, so Ω is formed exactly with :class:`fractions.Fraction`, scaled to an
+integer matrix, and its definiteness decided by fraction-free (Bareiss) elimination, whose pivots
+are the leading principal minors (Sylvester's criterion). No rounding error can make a
+non-certificate pass. Floating-point eigenvalues are used only to report margins relative to each
+matrix's scale, and to reject clear failures quickly.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from fractions import Fraction
+
+import numpy as np
+
+from ._system import System
+from .certificate import Certificate
+from .lmi.conditions import EXACT, NUMPY, omega
+
+MARGINAL = 1e-9  # relative margin below which a valid certificate is flagged "marginal"
+
+
+@dataclasses.dataclass
+class VerificationReport:
+    """Outcome of :func:`verify`. ``certified`` is True only when every check passed exactly.
+
+    ``margins`` maps each checked matrix to its relative margin: λ_min(M)/‖M‖₂ for M = P, Q, R, S
+    and −λ_max(Ω̂_i)/‖Ω̂_i‖₂ at vertex i (positive means the strict inequality holds).
+    """
+
+    certified: bool
+    reasons: list[str]
+    margins: dict[str, float]
+    marginal: bool = False
+    notes: list[str] = dataclasses.field(default_factory=list)
+    vertex_certified: bool = False
+    interior: dict | None = None
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _frac(M) -> np.ndarray:
+    M = np.asarray(M, dtype=float)
+    out = np.empty(M.shape, dtype=object)
+    for idx, x in np.ndenumerate(M):
+        out[idx] = Fraction(x)
+    return out
+
+
+def exact_positive_definite(M) -> bool:
+    """Exact test that a symmetric rational matrix (object array of Fractions/ints) is PD.
+
+    Scales to integers by the least common denominator, then runs symmetric Bareiss elimination:
+    after step k the pivot equals the (k+1)-th leading principal minor, all of which are > 0 iff
+    M is positive definite.
+    """
+    M = np.asarray(M, dtype=object)
+    k = M.shape[0]
+    if k == 0:
+        return True
+    den = 1
+    for x in M.flat:
+        den = math.lcm(den, Fraction(x).denominator)
+    A = [[int(Fraction(M[i, j]) * den) for j in range(k)] for i in range(k)]
+    prev = 1
+    for p in range(k):
+        piv = A[p][p]
+        if piv <= 0:
+            return False
+        rowp = A[p]
+        for i in range(p + 1, k):
+            Ai = A[i]
+            aip = Ai[p]
+            for j in range(i, k):  # upper triangle only: the trailing block stays symmetric
+                Ai[j] = (Ai[j] * piv - aip * rowp[j]) // prev
+        for i in range(p + 1, k):  # mirror the updated upper triangle
+            for j in range(p + 1, i):
+                A[i][j] = A[j][i]
+        prev = piv
+    return True
+
+
+def _rel_margin(M, negative: bool) -> float:
+    M = np.asarray(M, dtype=float)
+    M = 0.5 * (M + M.T)
+    if not np.all(np.isfinite(M)):
+        return float("nan")
+    ev = np.linalg.eigvalsh(M)
+    scale = max(abs(ev[0]), abs(ev[-1]))
+    if scale == 0:
+        return 0.0
+    return float((-ev[-1] if negative else ev[0]) / scale)
+
+
+def verify(system: System, cert: Certificate, *, interior_samples: int = 0, seed: int = 0) -> VerificationReport:
+    """Check a certificate independently. See the module docstring for the method.
+
+    Parameters
+    ----------
+    system : the plant (not augmented; a DOF certificate is checked on ``cert.plant(system)``).
+    cert : the claimed certificate.
+    interior_samples : when the closed loop is not affine in the polytope weights (both sides of
+        a product B_u F C_y, ... vary), vertex LMIs are no proof; this many interior points are
+        then also checked (NumPy), which is evidence, never a proof.
+
+    Returns
+    -------
+    VerificationReport
+    """
+    reasons: list[str] = []
+    notes: list[str] = []
+    margins: dict[str, float] = {}
+    plant = cert.plant(system)
+    F = cert.gain()
+    n = plant.n
+    if F.shape != (plant.m, plant.p):
+        reasons.append(f"gain is {F.shape[0]}×{F.shape[1]} but the plant needs {plant.m}×{plant.p}")
+    for k in ("P", "Q", "R", "S"):
+        M = getattr(cert, k)
+        if M is None:
+            continue
+        if M.shape != (n, n):
+            reasons.append(f"{k} is {M.shape[0]}×{M.shape[1]} but the plant has order {n}")
+    if reasons:
+        return VerificationReport(False, reasons, margins, notes=notes)
+    if cert.uses_rate_bound and cert.d is not None and cert.d >= 1:
+        notes.append(f"d = {cert.d} >= 1: the Q term cannot help; this is no stronger than Corollary 1")
+
+    # symmetric parts: x'Px depends only on (P + P')/2, so checking those is what the proof needs
+    exact = {}
+    for k in ("P", "Q", "R", "S"):
+        M = getattr(cert, k)
+        if M is None:
+            exact[k] = None
+            continue
+        if not np.array_equal(M, M.T):
+            notes.append(f"{k} is not exactly symmetric (max asymmetry {np.abs(M - M.T).max():.3g}); its symmetric part is checked")
+        Mf = _frac(M)
+        exact[k] = (Mf + Mf.T) * Fraction(1, 2)
+        margins[k] = _rel_margin(M, negative=False)
+        if not margins[k] > 0:
+            reasons.append(f"{k} is not positive definite (relative λ_min {margins[k]:.3g})")
+        elif not exact_positive_definite(exact[k]):
+            reasons.append(f"{k} is not positive definite in exact arithmetic (relative margin {margins[k]:.3g} is below rounding)")
+
+    Fx = _frac(F)
+    h, g2 = Fraction(cert.h_max), Fraction(cert.gamma) ** 2
+    dx = None if cert.d is None else Fraction(cert.d)
+    for i in range(plant.n_vertices):
+        v = plant.vertex(i)
+        Om_f = omega(v, F, *(None if getattr(cert, k) is None else 0.5 * (getattr(cert, k) + getattr(cert, k).T) for k in "PQRS"),
+                     cert.h_max, cert.gamma ** 2, cert.d, ops=NUMPY)
+        key = f"Omega[{i + 1}]"
+        margins[key] = _rel_margin(Om_f, negative=True)
+        if not np.isfinite(margins[key]):
+            reasons.append(f"Ω at vertex {i + 1} is not finite")
+            continue
+        if margins[key] < -1e-6:
+            reasons.append(f"Ω at vertex {i + 1} is not negative definite (relative λ_max {-margins[key]:.3g})")
+            continue
+        vx = type(v)(*(_frac(M) for M in v))
+        Om_x = omega(vx, Fx, exact["P"], exact["Q"], exact["R"], exact["S"], h, g2, dx, ops=EXACT)
+        if not exact_positive_definite(-Om_x):
+            reasons.append(f"Ω at vertex {i + 1} is not negative definite in exact arithmetic (relative margin {margins[key]:.3g})")
+
+    vertex_ok = not reasons
+    interior = None
+    bad_products = plant.non_affine_products()
+    if bad_products:
+        msg = (f"{', '.join(bad_products)}: both sides vary over the polytope, so Ω is not affine in the weights "
+               f"and vertex LMIs are no proof for the interior")
+        reasons.append(msg)
+        if interior_samples and vertex_ok:
+            interior = _interior_check(plant, cert, F, interior_samples, seed)
+            notes.append(f"interior: {interior['passed']} of {interior['samples']} sampled points satisfy Ω < 0 "
+                         f"(worst relative margin {interior['worst_margin']:.3g}); evidence, not a proof")
+    certified = not reasons
+    valid = [v for k, v in margins.items() if np.isfinite(v)]
+    marginal = bool(certified and valid and min(valid) < MARGINAL)
+    if marginal:
+        notes.append(f"certificate is only marginal: smallest relative margin {min(valid):.3g} < {MARGINAL:g}")
+    return VerificationReport(certified, reasons, margins, marginal, notes, vertex_certified=vertex_ok, interior=interior)
+
+
+def _interior_check(plant, cert, F, samples, seed):
+    rng = np.random.default_rng(seed)
+    N = plant.n_vertices
+    alphas = rng.dirichlet(np.ones(N), size=samples)
+    worst = np.inf
+    passed = 0
+    sym = {k: None if getattr(cert, k) is None else 0.5 * (getattr(cert, k) + getattr(cert, k).T) for k in "PQRS"}
+    for a in alphas:
+        v = plant.at(a)
+        m = _rel_margin(omega(v, F, sym["P"], sym["Q"], sym["R"], sym["S"], cert.h_max, cert.gamma ** 2, cert.d), negative=True)
+        worst = min(worst, m)
+        passed += m > 0
+    return {"samples": int(samples), "passed": int(passed), "worst_margin": float(worst)}
