@@ -1,0 +1,11 @@
+"""Batched JAX analysis of delay systems: roots, H∞ norms, simulation, screening of gains.
+
+Everything here takes JAX or NumPy arrays, broadcasts over leading batch axes and works under
+``jit`` and ``vmap`` (and ``grad`` where the value is differentiable). Nothing raises inside
+batched code: undefined values are NaN or inf. The library never turns float64 on.
+"""
+from ._roots import rightmost_roots, spectral_abscissa, generator_matrix
+from ._hinf import hinf_norm
+from ._simulate import simulate, SimulationResult
+
+__all__ = ["rightmost_roots", "spectral_abscissa", "generator_matrix", "hinf_norm", "simulate", "SimulationResult"]

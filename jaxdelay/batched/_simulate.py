@@ -1,0 +1,178 @@
+"""Fixed-step simulation of ẋ = A x + A_h x(t − h(t)) + B w, z = C x + D w from zero history.
+
+Heun's method (explicit trapezoid, order 2) under ``lax.scan``. The history lives in a ring
+buffer of the last L states (L from the largest delay), read by linear interpolation, which is
+second-order accurate and so keeps the scheme of order 2. A delayed time that falls inside the
+current step (h < dt) is read between x_k and the Euler predictor. Memory: the ring buffer plus
+the saved outputs, never steps × history.
+"""
+from __future__ import annotations
+
+import math
+from functools import partial
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._common import float_dtype
+
+
+class SimulationResult(NamedTuple):
+    """Output of :func:`simulate`.
+
+    z : (..., steps, r) controlled output at t_k = k·dt.
+    x : (..., steps, n) state at t_k (None when ``save_x=False``).
+    energy_z, energy_w : (...) ∫‖z‖² dt and ∫‖w‖² dt (rectangle rule over the steps).
+    """
+
+    z: Any
+    x: Any
+    energy_z: Any
+    energy_w: Any
+
+
+def _is_per_step(M, steps, w_ndim):
+    return M.ndim >= w_ndim + 1 and M.shape[-3] == steps
+
+
+def _read(buf, k, tau_steps, x_k, x_next, L):
+    """x at time τ = tau_steps·dt: 0 before t = 0, interpolated in the ring buffer, or between
+    x_k and x_next (the predictor) beyond t_k."""
+    tau = jnp.maximum(tau_steps, 0.0)
+    j0 = jnp.floor(tau)
+    frac = tau - j0
+    j0 = j0.astype(jnp.int32)
+    j0 = jnp.clip(j0, k - (L - 2), k)
+    x0 = jnp.where(j0 == k, x_k, buf[j0 % L])
+    x1 = jnp.where(j0 + 1 > k, x_next, buf[(j0 + 1) % L])
+    x1 = jnp.where(j0 == k, x_next, x1)
+    out = x0 + frac * (x1 - x0)
+    return jnp.where(tau_steps <= 0.0, jnp.zeros_like(out), out)
+
+
+def _sim_one(A, Ah, B, C, D, h, w, dt, L, per_step, save_x):
+    """One trajectory; matrices per step (steps, ., .) where per_step[i] else constant."""
+    steps = w.shape[0]
+    n = (A.shape[-1])
+    fdt = w.dtype
+    mats = (A, Ah, B, C, D)
+
+    def at(i, k):
+        M = mats[i]
+        return M[jnp.minimum(k, steps - 1)] if per_step[i] else M
+
+    def rhs(k, x, xd, wk):
+        return at(0, k) @ x + at(1, k) @ xd + at(2, k) @ wk
+
+    def step(carry, k):
+        x, buf = carry
+        wk = w[k]
+        wk1 = w[jnp.minimum(k + 1, steps - 1)]
+        hk = h[k] / dt
+        hk1 = h[jnp.minimum(k + 1, steps - 1)] / dt
+        kf = k.astype(fdt)
+        xd1 = _read(buf, k, kf - hk, x, x, L)
+        f1 = rhs(k, x, xd1, wk)
+        xp = x + dt * f1
+        xd2 = _read(buf, k, kf + 1.0 - hk1, x, xp, L)
+        f2 = rhs(k + 1, xp, xd2, wk1)
+        xn = x + 0.5 * dt * (f1 + f2)
+        z = at(3, k) @ x + at(4, k) @ wk
+        buf = jax.lax.dynamic_update_index_in_dim(buf, xn, (k + 1) % L, 0)
+        return (xn, buf), ((z, x) if save_x else (z,))
+
+    x0 = jnp.zeros((n,), fdt)
+    buf = jnp.zeros((L, n), fdt)
+    _, out = jax.lax.scan(step, (x0, buf), jnp.arange(steps, dtype=jnp.int32))
+    z = out[0]
+    x = out[1] if save_x else None
+    return z, x
+
+
+@partial(jax.jit, static_argnames=("L", "per_step", "save_x", "batch"))
+def _simulate_batched(A, Ah, B, C, D, h, w, dt, L, per_step, save_x, batch):
+    nb = int(np.prod(batch)) if batch else 1
+    mats = (A, Ah, B, C, D)
+    core = [3 if ps else 2 for ps in per_step]
+    flat = [jnp.broadcast_to(M, batch + M.shape[M.ndim - c:]).reshape((nb,) + M.shape[M.ndim - c:]) for M, c in zip(mats, core)]
+    steps = w.shape[-2]
+    hf = jnp.broadcast_to(h, batch + (steps,)).reshape(nb, steps)
+    wf = jnp.broadcast_to(w, batch + w.shape[-2:]).reshape((nb,) + w.shape[-2:])
+    fn = lambda a, ah, b, c, d, hh, ww: _sim_one(a, ah, b, c, d, hh, ww, dt, L, per_step, save_x)
+    z, x = jax.vmap(fn)(*flat, hf, wf)
+    ez = dt * jnp.sum(z * z, axis=(-2, -1))
+    ew = dt * jnp.sum(wf * wf, axis=(-2, -1))
+    z = z.reshape(batch + z.shape[1:])
+    x = None if x is None else x.reshape(batch + x.shape[1:])
+    return SimulationResult(z, x, ez.reshape(batch), ew.reshape(batch))
+
+
+def simulate(A, Ah, B, C, D, h, w, dt, *, h_max=None, save_x: bool = True) -> SimulationResult:
+    """Simulate the delay system from zero initial history (contract).
+
+    ẋ(t) = A x(t) + A_h x(t − h(t)) + B w(t),  z(t) = C x(t) + D w(t),  x(t) = 0 for t ≤ 0.
+
+    Parameters
+    ----------
+    A, Ah : (..., n, n) constant, or (..., steps, n, n) per step (a varying parameter α(t)).
+    B : (..., n, q) or (..., steps, n, q);  C : (..., r, n) or per step;  D : (..., r, q) or per step.
+        A matrix counts as per step when it has at least as many axes as ``w`` plus one and its
+        axis −3 has length ``steps``; to share per-step matrices across a batch, give them a
+        leading axis of length 1.
+    h : (..., steps) delay at each step (a scalar or (...,) broadcast too); values ≥ 0.
+    w : (..., steps, q) disturbance at t_k = k·dt.
+    dt : step (a Python float, or an array: it is traced).
+    h_max : the largest delay (static). Sizes the history ring buffer, L = ceil(h_max/dt) + 2;
+        delays beyond it are clipped to (L − 2)·dt. By default it is read from ``h`` when ``h``
+        is concrete; under ``jit``/``vmap`` (``h`` traced) the buffer holds the whole run.
+    save_x : also return the state trajectory.
+
+    Returns
+    -------
+    SimulationResult(z (..., steps, r), x (..., steps, n) or None, energy_z (...), energy_w (...)).
+
+    Notes
+    -----
+    Heun's method (order 2) with linear interpolation in the history: the global error is
+    O(dt²) on smooth inputs (relative L2 error ~1e-6 at dt = 1e-3 in float64). Jumps of w, h(t)
+    or of the matrices cost one order locally, as for any fixed-step scheme. Float32 is adequate
+    for plotting (relative error ~1e-5) but the delayed-time arithmetic k − h/dt loses digits past
+    ~10⁶ steps. Memory is O(L·n) per trajectory plus the saved outputs.
+    ``jax.grad`` works (the result is linear in w; reverse mode stores per-step outputs only).
+    """
+    w = jnp.asarray(w)
+    dt_f = float_dtype(A, Ah, B, C, D, h, w)
+    w = w.astype(dt_f)
+    if w.ndim < 2:
+        raise ValueError(f"w must have shape (..., steps, q), got {w.shape}")
+    steps = w.shape[-2]
+    h = jnp.asarray(h, dt_f)
+    if h.ndim == 0 or h.shape[-1] != steps:
+        h = h[..., None]
+    mats = [jnp.asarray(M, dt_f) for M in (A, Ah, B, C, D)]
+    per_step = tuple(_is_per_step(M, steps, w.ndim) for M in mats)
+    batches = [M.shape[: M.ndim - (3 if ps else 2)] for M, ps in zip(mats, per_step)]
+    batches += [h.shape[:-1], w.shape[:-2]]
+    batch = tuple(np.broadcast_shapes(*batches))
+    n = mats[0].shape[-1]
+    for name, M, shp in zip(("A", "Ah", "B", "C", "D"), mats, ((n, n), (n, n), (n, w.shape[-1]), (None, n), (None, w.shape[-1]))):
+        got = M.shape[-2:]
+        if (shp[0] is not None and got[0] != shp[0]) or got[1] != shp[1]:
+            raise ValueError(f"Incompatible dimensions of {name} matrix; expected {shp} but found {got}")
+    if h_max is None:
+        try:
+            h_max = float(np.max(np.asarray(h))) if h.size else 0.0
+            dt_c = float(dt)
+        except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError, TypeError):
+            h_max = None
+    if h_max is None:
+        L = steps + 2
+    else:
+        try:
+            L = int(math.ceil(float(h_max) / float(dt))) + 2
+        except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError, TypeError):
+            L = steps + 2
+        L = max(min(L, steps + 2), 3)
+    return _simulate_batched(*mats, h, w, jnp.asarray(dt, dt_f), L, per_step, bool(save_x), batch)
