@@ -1,0 +1,228 @@
+"""Screening of a batch of gains: necessary conditions and lower bounds on any certified γ.
+
+A certificate of Theorem 1 / Corollary 1 at (h_max, d, γ) covers every frozen loop (constant α in
+the polytope, constant delay in (0, h_max]), so each frozen loop must be stable and its H∞ norm
+must be ≤ γ. Checking a finite set of such loops therefore gives necessary conditions, and the
+largest H∞ norm found is a **lower bound** on any γ that can be certified. The L2 gain measured in
+simulation under a varying delay and a switching parameter, with an adversarial disturbance, is a
+second lower bound (of the worst-case L2 gain, which any certified γ bounds from above).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._system import System, Vertex, closed_loop, MATRIX_NAMES
+from ._hinf import hinf_norm
+from ._roots import DEFAULT_NODES, spectral_abscissa
+from ._simulate import simulate
+
+
+def polytope_points(n_vertices: int, n_samples: int = 16, n_edge: int = 1, seed: int = 0) -> np.ndarray:
+    """Convex weights (P, N): the vertices, ``n_edge`` interior points on every edge (evenly
+    spaced), and ``n_samples`` Dirichlet(1, …, 1) samples of the interior. One vertex: [[1]]."""
+    N = int(n_vertices)
+    pts = [np.eye(N)]
+    if N > 1:
+        t = np.arange(1, n_edge + 1) / (n_edge + 1)
+        for i in range(N):
+            for j in range(i + 1, N):
+                e = np.zeros((len(t), N))
+                e[:, i] = 1 - t
+                e[:, j] = t
+                pts.append(e)
+        if n_samples > 0:
+            pts.append(np.random.default_rng(seed).dirichlet(np.ones(N), size=n_samples))
+    return np.concatenate(pts, axis=0)
+
+
+def frozen_loops(system: System, F, alpha):
+    """Closed loops at convex weights ``alpha`` (P, N) for gains F (..., m, p).
+
+    The plant is combined first and then closed (so products B_u F C_y that are not affine in α
+    are handled exactly). Fields have shape (..., P, rows, cols).
+    """
+    F = jnp.asarray(F)
+    alpha = jnp.asarray(alpha, dtype=F.dtype if jnp.issubdtype(F.dtype, jnp.floating) else None)
+    mats = {k: jnp.asarray(getattr(system, k), dtype=alpha.dtype) for k in MATRIX_NAMES}
+    v = Vertex(**{k: jnp.einsum("pn,nij->pij", alpha, M) for k, M in mats.items()})
+    cl = closed_loop(v, F[..., None, :, :])
+    shape = cl.A.shape[:-2]
+    return type(cl)(*(jnp.broadcast_to(M, shape + M.shape[-2:]) for M in cl))
+
+
+class ScreenResult(NamedTuple):
+    """Result of :func:`screen` for gains F of batch shape (...).
+
+    stable : (...) bool, every frozen loop checked has spectral abscissa < 0 (necessary for any
+        certificate; False proves that no γ can be certified at this h_max).
+    abscissa_max : (...) largest spectral abscissa over all points checked.
+    gamma_lower : (...) largest constant-delay H∞ norm over all points (inf when not stable): a
+        lower bound on any certifiable γ. NaN when ``hinf=False``.
+    abscissa, hinf : (..., P, H) per polytope point and delay.
+    alpha : (P, N) the polytope points;  delays : (H,) the constant delays.
+    """
+
+    stable: Any
+    abscissa_max: Any
+    gamma_lower: Any
+    abscissa: Any
+    hinf: Any
+    alpha: Any
+    delays: Any
+
+
+def screen(system: System, F, h_max, *, n_delays: int = 11, n_samples: int = 16, n_edge: int = 1,
+           seed: int = 0, hinf: bool = True, N: int = DEFAULT_NODES) -> ScreenResult:
+    """Necessary conditions and the γ lower bound for a batch of gains (frozen loops).
+
+    Parameters
+    ----------
+    system : the plant (for a DOF controller pass ``augment(system, nc)`` and F̄).
+    F : (..., m, p) batch of gains.
+    h_max : the delay bound; constant delays ``linspace(0, h_max, n_delays)`` are checked.
+    n_samples, n_edge, seed : interior points of the polytope (see :func:`polytope_points`).
+    hinf : also compute the H∞ norms (the γ lower bound); otherwise only stability.
+    N : collocation size for the roots.
+
+    Returns
+    -------
+    :class:`ScreenResult`. Nothing raises inside: non-finite gains give NaN abscissae and
+    ``stable = False``.
+
+    Notes
+    -----
+    Every quantity is a lower bound or a necessary condition, never a certificate: the delay
+    grid and the polytope samples are finite, and frozen loops ignore the variation of h(t), α(t).
+    """
+    alpha = polytope_points(system.n_vertices, n_samples, n_edge, seed)
+    F = jnp.asarray(F)
+    dt = jnp.result_type(F.dtype, jnp.float32)
+    delays = jnp.linspace(0.0, jnp.asarray(h_max, dt), int(n_delays), dtype=dt)
+    cl = frozen_loops(system, F, jnp.asarray(alpha, dt))
+    ex = lambda M: M[..., None, :, :]          # add the delay axis before the matrix axes
+    if hinf:
+        g, a, _ = hinf_norm(ex(cl.A), ex(cl.Ah), ex(cl.B), ex(cl.C), ex(cl.D), delays, N=N, return_details=True)
+    else:
+        a = spectral_abscissa(ex(cl.A), ex(cl.Ah), delays, N=N)
+        g = jnp.full(a.shape, jnp.nan, a.dtype)
+    a = jnp.where(jnp.isnan(a), jnp.inf, a)
+    amax = a.max(axis=(-2, -1))
+    stable = amax < 0
+    glow = jnp.where(stable, g.max(axis=(-2, -1)), jnp.inf) if hinf else jnp.full(amax.shape, jnp.nan, amax.dtype)
+    return ScreenResult(stable, amax, glow, a, g, alpha, delays)
+
+
+# ---------------------------------------------------------------------------------------------
+# Time-varying delay and parameter: profiles and the adversarial simulated gain
+
+
+def delay_profile(kind: str, h_max: float, d: float | None, steps: int, dt: float, seed: int = 0) -> np.ndarray:
+    """A delay h(t) at t_k = k·dt with 0 ≤ h ≤ h_max and ḣ ≤ d (d None: any rate).
+
+    ``constant``: h_max. ``sawtooth``: rises with slope d from 0 to h_max, then drops to 0 (drops are
+    allowed: d bounds ḣ from above only); d None or d ≥ 1 uses slope 1 with the same shape.
+    ``random``: random targets in [0, h_max] held for random times, approached upwards at rate d
+    (jumps when d is None), downwards at once.
+    """
+    t = np.arange(steps) * dt
+    if kind == "constant":
+        return np.full(steps, float(h_max))
+    slope = 1.0 if (d is None or d >= 1.0) else float(d)
+    if kind == "sawtooth":
+        if slope <= 0:
+            return np.full(steps, float(h_max))
+        return np.mod(slope * t, h_max)
+    if kind == "random":
+        rng = np.random.default_rng(seed)
+        h = np.empty(steps)
+        cur, target, left = 0.0, rng.uniform(0, h_max), 0
+        for k in range(steps):
+            if left <= 0:
+                target, left = rng.uniform(0, h_max), int(rng.integers(max(1, int(0.2 / dt)), max(2, int(2.0 / dt))))
+            left -= 1
+            if target < cur or d is None:
+                cur = target
+            else:
+                cur = min(target, cur + float(d) * dt)
+            h[k] = cur
+        return h
+    raise ValueError(f"unknown delay profile {kind!r}; use constant, sawtooth or random")
+
+
+def switching_schedule(n_vertices: int, steps: int, dt: float, period: float = 1.0) -> np.ndarray:
+    """Vertex index at each step, cycling through the vertices every ``period`` seconds."""
+    k = np.floor(np.arange(steps) * dt / period).astype(int)
+    return np.mod(k, max(int(n_vertices), 1))
+
+
+class GainResult(NamedTuple):
+    """Result of :func:`simulated_gain`: ``gain`` (...) = ‖z‖/‖w‖ of the worst disturbance found
+    (a lower bound on the worst-case L2 gain), ``w`` (..., steps, q) that disturbance (unit L2
+    norm), ``history`` (iters, ...) the gain after each power iteration, and the profiles used."""
+
+    gain: Any
+    w: Any
+    history: Any
+    h: Any
+    vertex: Any
+
+
+def simulated_gain(system: System, F, h_max, d=None, *, T: float = 20.0, dt: float = 1e-2, iters: int = 12,
+                   profile: str = "sawtooth", switch_period: float = 1.0, seed: int = 0) -> GainResult:
+    """Adversarial L2 gain in simulation: power iteration w ← ∇_w ½‖z(w)‖² (= G*G w) through ``jax.grad``.
+
+    The closed loop of each gain F (..., m, p) is simulated under the delay profile
+    (:func:`delay_profile`, slope ≤ d) and the parameter switching between vertices every
+    ``switch_period`` seconds. The map w ↦ z is linear, so power iteration on G*G converges to the
+    worst disturbance on the horizon T; every iterate's ‖z‖/‖w‖ is a valid **lower bound** on the
+    worst-case L2 gain, which any certified γ bounds from above. Discretisation: Heun, dt.
+    """
+    steps = int(round(T / dt))
+    F = jnp.asarray(F)
+    fdt = jnp.result_type(F.dtype, jnp.float32)
+    h = jnp.asarray(delay_profile(profile, h_max, d, steps, dt, seed), fdt)
+    vtx = switching_schedule(system.n_vertices, steps, dt, switch_period)
+    alpha = np.eye(system.n_vertices)[vtx]
+    # closed loops at the vertices, then gathered per step: (..., steps, rows, cols)
+    cl = frozen_loops(system, F, jnp.asarray(np.eye(system.n_vertices), fdt))
+    if system.n_vertices > 1:
+        idx = jnp.asarray(vtx)
+        cl = type(cl)(*(jnp.take(M, idx, axis=-3) for M in cl))
+    else:
+        cl = type(cl)(*(M[..., 0, :, :] for M in cl))
+    batch = F.shape[:-2]
+    q = system.q
+    w0 = jax.random.normal(jax.random.PRNGKey(seed), batch + (steps, q), fdt)
+
+    def normalise(w):
+        nrm = jnp.sqrt(dt * jnp.sum(w * w, axis=(-2, -1), keepdims=True))
+        return w / jnp.where(nrm > 0, nrm, 1.0)
+
+    def energy(w):
+        r = simulate(*cl, h, w, dt, h_max=h_max, save_x=False)
+        return r.energy_z
+
+    @jax.jit
+    def it(w, _):
+        ez, g = jax.value_and_grad(lambda w: 0.5 * jnp.sum(energy(w)))(w)
+        ez = energy(w)
+        return normalise(g), jnp.sqrt(ez)  # w has unit norm, so sqrt(ez) is the gain
+
+    w = normalise(w0)
+    hist = []
+    best = jnp.zeros(batch, fdt)
+    best_w = w
+    for _ in range(int(iters)):
+        w_new, gain = it(w, None)
+        gain = jnp.where(jnp.isfinite(gain), gain, jnp.inf)
+        better = gain > best
+        best = jnp.where(better, gain, best)
+        best_w = jnp.where(better[..., None, None], w, best_w)
+        hist.append(gain)
+        w = w_new
+    return GainResult(best, best_w, jnp.stack(hist), h, vtx)
