@@ -248,8 +248,10 @@ class MaxHResult:
     note: str = "LMI feasibility need not be monotone in h_max: the bisection's answer is the largest certified value it met"
 
 
-def max_h(system, controller, gamma: float, d=None, *, h_lo: float = 1e-3, h_cap: float = 100.0, rtol: float = 1e-3, **kw) -> MaxHResult:
-    """Largest certified h_max at γ for a fixed controller, by expansion then bisection."""
+def max_h(system, controller, gamma: float, d=None, *, h_start: float = 0.1, h_min: float = 1e-3, h_cap: float = 100.0,
+          rtol: float = 1e-3, **kw) -> MaxHResult:
+    """Largest certified h_max at γ for a fixed controller: bracket from ``h_start`` (doubling up or
+    halving down), then bisection to relative width ``rtol``."""
     hist = []
     best = None
 
@@ -261,13 +263,19 @@ def max_h(system, controller, gamma: float, d=None, *, h_lo: float = 1e-3, h_cap
             best = r.certificate
         return r.certified
 
-    if not ok(h_lo):
-        return MaxHResult(None, gamma, False, None, hist)
-    lo, hi = h_lo, h_lo * 2
-    while hi <= h_cap and ok(hi):
-        lo, hi = hi, hi * 2
-    if hi > h_cap:
-        return MaxHResult(lo, gamma, True, best, hist, note=f"certified up to the cap h_max = {lo}; larger values not tried")
+    lo = h_start
+    while not ok(lo):
+        lo /= 2
+        if lo < h_min:
+            return MaxHResult(None, gamma, False, None, hist)
+    hi = lo * 2
+    if hi <= h_start * 2 and lo < h_start:
+        hi = lo * 2  # the failing value above lo is known
+    else:
+        while hi <= h_cap and ok(hi):
+            lo, hi = hi, hi * 2
+        if hi > h_cap:
+            return MaxHResult(lo, gamma, True, best, hist, note=f"certified up to the cap h_max = {lo}; larger values not tried")
     while (hi - lo) > rtol * lo:
         mid = 0.5 * (lo + hi)
         if ok(mid):

@@ -1,0 +1,89 @@
+"""``jaxdelay analyze SYSTEM --gain GAIN --hmax H``: smallest certified γ for a fixed controller."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import click
+
+from ._common import check_writable, emit_json, nonneg_float, parse_matrix, positive_float
+
+
+def read_gain(text: str):
+    """A matrix literal, or a certificate file whose controller is taken (SOF F or DOF blocks)."""
+    from ..errors import InputError
+
+    if Path(text).is_file():
+        from ..certificate import load_certificate
+
+        c = load_certificate(text)
+        return c.controller
+    if text.strip().startswith("[") or text.strip().lstrip("-").replace(".", "", 1).isdigit():
+        return parse_matrix(text, "--gain")
+    raise InputError("neither a matrix literal like '[[-7.1, 0.45]]' nor an existing certificate file", text, "--gain")
+
+
+@click.command("analyze")
+@click.argument("system")
+@click.option("--gain", required=True, help="Gain F as a matrix literal like '[[-7.1, 0.45]]', or a certificate file (its controller, SOF or DOF, is used).")
+@click.option("--hmax", "h_max", type=float, required=True, callback=positive_float("--hmax"), help="Delay bound h_max > 0.")
+@click.option("--d", "d", type=float, default=None, callback=nonneg_float("--d"),
+              help="Delay-rate bound ḣ ≤ d: uses Theorem 1 (2 for DOF). Absent: Corollary 1 (2), any delay rate. d ≥ 1 falls back to Corollary 1.")
+@click.option("--gamma", type=float, default=None, callback=positive_float("--gamma"),
+              help="Only decide whether γ = GAMMA is certified (the certificate is written at GAMMA).")
+@click.option("--largest-hmax", is_flag=True, help="With --gamma: bisect for the largest certified h_max (starting from --hmax as a bracket hint).")
+@click.option("--out", "out", default=None, help="Write the verified certificate (JSON) here (atomically).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (keys certified, gamma, ...) on stdout.")
+def command(system, gain, h_max, d, gamma, largest_hmax, out, as_json):
+    """Smallest certified γ of the closed loop of SYSTEM with a fixed gain, at delay bound h_max.
+
+    One SDP in (P, Q, R, S, γ²) (Parlakci 2023, Theorem 1 / Corollary 1; Theorem 2 / Corollary 2
+    for a DOF certificate). The answer is certified only after the independent exact verifier
+    accepts the solver's matrices. Exit 0 when certified, 1 when not.
+    """
+    from .._system import load_system
+    from ..errors import InputError
+    from ..lmi.analysis import analyze, max_h
+    from ..certificate import save_certificate
+
+    out_p = check_writable(out)
+    sys_ = load_system(system)
+    controller = read_gain(gain)
+    notes = []
+    if d is not None and d >= 1:
+        notes.append(f"d = {d:g} >= 1: the Q term of Theorem 1 cannot help, so Corollary 1 (any delay rate) is used")
+        d = None
+    if largest_hmax:
+        if gamma is None:
+            raise InputError("--largest-hmax needs --gamma", field="--largest-hmax")
+        res = max_h(sys_, controller, gamma, d, h_start=h_max)
+        cert = res.certificate
+        payload = {"certified": res.certified, "gamma": gamma if res.certified else None, "h_max": res.h_max,
+                   "d": d, "note": res.note, "bisection": [{"h_max": h, "certified": ok, "gamma_solver": g} for h, ok, g in res.history],
+                   "notes": notes}
+        certified = res.certified
+        text = (f"largest certified h_max at γ = {gamma:g}: {res.h_max:.6g}" if certified else f"no certified h_max at γ = {gamma:g}") + f"\n  note: {res.note}"
+    else:
+        res = analyze(sys_, controller, h_max, d, gamma)
+        cert = res.certificate
+        certified = res.certified
+        payload = res.to_dict()
+        payload["notes"] = notes + payload.get("notes", [])
+        if certified:
+            text = f"CERTIFIED: γ = {res.gamma:.6g} at h_max = {h_max:g}" + ("" if d is None else f", d = {d:g}") + f" ({res.condition}, {res.solver}, {res.wall_time:.2f} s)"
+        else:
+            est = "" if res.gamma_solver is None else f" (solver's unverified estimate γ ≈ {res.gamma_solver:.6g})"
+            text = f"NOT CERTIFIED at h_max = {h_max:g}{est}\n" + "\n".join(f"  reason: {r}" for r in res.reasons)
+        for n in payload["notes"]:
+            text += f"\n  note: {n}"
+    if out_p is not None and cert is not None:
+        save_certificate(cert, out_p)
+        payload["out"] = str(out_p)
+        text += f"\n  certificate written to {out_p}"
+    elif out_p is not None:
+        text += "\n  no certificate written (nothing was certified)"
+    if as_json:
+        emit_json(payload)
+    else:
+        click.echo(text)
+    return 0 if certified else 1
