@@ -1,0 +1,142 @@
+"""spectral_abscissa / rightmost_roots against Lambert W, eig(A + A_h), loops and finite differences."""
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.special as sp
+
+from jaxdelay.batched import rightmost_roots, spectral_abscissa
+from jaxdelay.batched._roots import _roots_batched
+
+# ẋ = a x + b x(t − h): roots s = a + W_k(b h e^{−a h}) / h; the rightmost is the principal branch.
+CASES = [(-1.0, -2.0, 1.0), (0.5, -1.0, 1.0), (-1.0, 0.5, 2.0), (0.0, -1.0, 1.5), (1.0, -3.0, 0.3),
+         (-2.0, 1.5, 0.7), (0.2, -0.1, 5.0), (0.0, -0.2, 3.0)]
+
+
+def lambert_roots(a, b, h, branches=range(-3, 4)):
+    return np.array([a + sp.lambertw(b * h * np.exp(-a * h), k) / h for k in branches])
+
+
+def scalar_batch():
+    a, b, h = (np.array(c) for c in zip(*CASES))
+    return a[:, None, None], b[:, None, None], h
+
+
+def test_abscissa_matches_lambert_w():
+    A, Ah, h = scalar_batch()
+    got = np.asarray(spectral_abscissa(A, Ah, h))
+    want = np.array([lambert_roots(a, b, hh, [0])[0].real for a, b, hh in CASES])
+    assert got.dtype == np.float64
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-8)
+
+
+def test_rightmost_roots_match_lambert_branches():
+    A, Ah, h = scalar_batch()
+    got = np.asarray(rightmost_roots(A, Ah, h, num=3))
+    for g, (a, b, hh) in zip(got, CASES):
+        ref = lambert_roots(a, b, hh)
+        # each computed root is one of the reference roots (conjugate pairs make order ambiguous)
+        for s in g:
+            assert np.min(np.abs(ref - s)) < 1e-8, (a, b, hh, g, ref)
+        np.testing.assert_allclose(np.sort(g.real)[::-1], np.sort(ref.real)[::-1][:3], atol=1e-8)
+
+
+def test_zero_delay_is_eig_of_sum():
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(5, 3, 3))
+    Ah = rng.normal(size=(5, 3, 3))
+    got = np.asarray(spectral_abscissa(A, Ah, np.zeros(5)))
+    want = np.array([np.linalg.eigvals(a + b).real.max() for a, b in zip(A, Ah)])
+    np.testing.assert_allclose(got, want, atol=1e-10)
+    # continuity: a tiny delay is close to h = 0
+    near = np.asarray(spectral_abscissa(A, Ah, np.full(5, 1e-6)))
+    np.testing.assert_allclose(near, want, atol=1e-4)
+
+
+def test_vmap_equals_loop_and_broadcasting():
+    rng = np.random.default_rng(2)
+    A = rng.normal(size=(5, 3, 3)) - 2 * np.eye(3)
+    Ah = 0.5 * rng.normal(size=(5, 3, 3))
+    h = rng.uniform(0.1, 1.5, size=5)
+    batched = np.asarray(spectral_abscissa(A, Ah, h))
+    loop = np.array([float(spectral_abscissa(A[i], Ah[i], h[i])) for i in range(5)])
+    np.testing.assert_allclose(batched, loop, atol=1e-12)
+    vm = np.asarray(jax.vmap(spectral_abscissa)(jnp.asarray(A), jnp.asarray(Ah), jnp.asarray(h)))
+    np.testing.assert_allclose(vm, loop, atol=1e-12)
+    # one system against a grid of delays: batch axes broadcast
+    grid = np.asarray(spectral_abscissa(A[0], Ah[0], h))
+    np.testing.assert_allclose(grid, [float(spectral_abscissa(A[0], Ah[0], x)) for x in h], atol=1e-12)
+
+
+def test_jit_traces_once_per_shape():
+    rng = np.random.default_rng(3)
+    before = _roots_batched._cache_size()
+    traces = []
+
+    @jax.jit
+    def f(A, Ah, h):
+        traces.append(1)
+        return spectral_abscissa(A, Ah, h)
+
+    for _ in range(3):
+        f(rng.normal(size=(4, 2, 2)), rng.normal(size=(4, 2, 2)), rng.uniform(0, 1, 4))
+    assert len(traces) == 1
+    for _ in range(3):
+        spectral_abscissa(rng.normal(size=(6, 2, 2)), rng.normal(size=(6, 2, 2)), rng.uniform(0, 1, 6))
+    # the outer jit inlines; the direct calls add exactly one entry for shape (6, 2, 2)
+    assert _roots_batched._cache_size() - before <= 2
+
+
+def test_grad_matches_finite_differences():
+    A = np.array([[0.0, 1.0], [-2.0, -0.5]])
+    Ah = np.array([[0.0, 0.0], [-1.0, -0.2]])
+    h = 0.7
+    f = lambda A, Ah, h: spectral_abscissa(A, Ah, h)
+    gA, gAh, gh = jax.grad(f, argnums=(0, 1, 2))(A, Ah, h)
+    eps = 1e-6
+    for M, g, which in ((A, gA, 0), (Ah, gAh, 1)):
+        fd = np.zeros_like(M)
+        for i in range(2):
+            for j in range(2):
+                E = np.zeros_like(M)
+                E[i, j] = eps
+                args_p = [A, Ah, h]
+                args_m = [A, Ah, h]
+                args_p[which] = M + E
+                args_m[which] = M - E
+                fd[i, j] = (float(f(*args_p)) - float(f(*args_m))) / (2 * eps)
+        np.testing.assert_allclose(np.asarray(g), fd, rtol=1e-5, atol=1e-7)
+    fdh = (float(f(A, Ah, h + eps)) - float(f(A, Ah, h - eps))) / (2 * eps)
+    assert abs(float(gh) - fdh) < 1e-6
+    # scalar: d/db of a + W(b h e^{−ah})/h in closed form, W' = W / (x (1 + W))
+    a, b, hh = -1.0, -2.0, 1.0
+    x = b * hh * np.exp(-a * hh)
+    W = sp.lambertw(x)
+    dref = (W / (x * (1 + W)) * np.exp(-a * hh)).real
+    g = jax.grad(lambda b: spectral_abscissa(jnp.array([[a]]), b[None, None], hh))(jnp.asarray(b))
+    assert abs(float(g) - dref) < 1e-8
+
+
+def test_float32_inputs_stay_float32():
+    A = np.array([[[-1.0]]], np.float32)
+    Ah = np.array([[[-2.0]]], np.float32)
+    out = spectral_abscissa(A, Ah, np.float32(1.0))
+    assert out.dtype == jnp.float32
+    assert abs(float(out[0]) - lambert_roots(-1.0, -2.0, 1.0, [0])[0].real) < 1e-4
+
+
+def test_library_does_not_enable_x64():
+    code = ("import jax, jaxdelay, jaxdelay.batched\n"
+            "jaxdelay.spectral_abscissa([[-1.0]], [[-2.0]], 1.0)\n"
+            "print(jax.config.jax_enable_x64, jaxdelay.spectral_abscissa([[-1.0]], [[-2.0]], 1.0).dtype)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "float32"]
+
+
+def test_nothing_raises_on_nan():
+    out = np.asarray(spectral_abscissa(np.array([[[np.nan]], [[-1.0]]]), np.array([[[0.0]], [[0.5]]]), np.array([1.0, 0.0])))
+    assert np.isnan(out[0]) and abs(out[1] + 0.5) < 1e-12
