@@ -1,0 +1,49 @@
+"""``jaxdelay sweep SPEC [--out DIR] [--workers N]``: a feasibility map, resumable."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._common import emit_json
+
+
+@click.command("sweep")
+@click.argument("spec")
+@click.option("--out", "out", default=None, help="Output folder (default: out/<spec name>). Holds results.sqlite, points.csv, "
+              "heatmap.png/svg. Running again with the same spec resumes; a different spec is refused.")
+@click.option("--workers", type=int, default=None, help="Local worker processes (default: the number of cores; 1 runs in this process).")
+@click.option("--scheduler", default=None, metavar="ADDRESS", help="Run the columns on an existing Dask distributed cluster "
+              "(e.g. tcp://host:8786) instead of local workers; needs pip install 'jaxdelay[dask]'.")
+@click.option("--no-plot", is_flag=True, help="Do not draw the heatmaps (jaxdelay plot DIR draws them later).")
+@click.option("--progress/--no-progress", default=True, help="Progress bar with rate and ETA on stderr (default: on).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON summary object on stdout.")
+def command(spec, out, workers, scheduler, no_plot, progress, as_json):
+    """Run the sweep spec SPEC (TOML, see sweeps/) over its (h_max, γ, d) grid.
+
+    Each grid point gets one status: certified (an LMI certificate verified independently),
+    infeasible (a necessary condition computed by the batched JAX functions fails: the loop is
+    unstable at a constant delay ≤ h_max, or its constant-delay H∞ norm exceeds γ), not_certified
+    (the gap between: conservatism of the LMI), or error (the message says why).
+
+    The grid is screened with JAX first; SDPs are spent only where the answer is open, one per
+    (h_max, d) column (feasibility is monotone in γ). With a gain in the spec every column is one
+    SDP for that controller; without, every column is one design (jaxdelay.synthesis.design)
+    warm-started from its neighbour along h_max. Every finished column is written to
+    DIR/results.sqlite at once; rerunning resumes (points with status error are retried).
+    Exit 0 when the sweep finished, 1 when some points ended in error, 2 on bad input.
+    """
+    from ..errors import InputError
+    from ..sweep import load_spec, run_sweep
+
+    if workers is not None and workers < 1:
+        raise InputError(f"must be >= 1, got {workers}", field="--workers")
+    s = load_spec(spec)
+    out = out if out is not None else str(Path("out") / Path(spec).stem)
+    summary = run_sweep(s, out, workers=workers, scheduler=scheduler, progress=progress and not as_json, plot=not no_plot)
+    if as_json:
+        emit_json(summary.to_dict())
+    else:
+        for line in summary.lines():
+            click.echo(line, err=True)
+    return 1 if summary.counts.get("error") else 0

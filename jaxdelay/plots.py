@@ -1,0 +1,157 @@
+"""Pictures of sweep results (compute first, draw second).
+
+Each function takes a :class:`jaxdelay.sweep.SweepResult` and returns a matplotlib ``Figure``;
+:func:`save_figures` writes them as PNG and SVG. matplotlib is imported only here, with the Agg
+backend, so ``import jaxdelay`` stays light and no display is needed.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+STATUS_STYLE = {  # Okabe–Ito colours: distinguishable in colour-blind vision and in greyscale
+    "certified": ("#009E73", "certified (verified LMI certificate)"),
+    "not_certified": ("#F0E442", "not certified (LMI gap: nothing proves impossibility)"),
+    "infeasible": ("#8C8C8C", "infeasible (a necessary condition fails)"),
+    "error": ("#CC79A7", "error"),
+    "": ("#FFFFFF", "not run yet"),
+}
+CONDITION_TEXT = {
+    "corollary1": "Corollary 1 (SOF, any delay rate)",
+    "corollary2": "Corollary 2 (DOF, any delay rate)",
+    "theorem1": "Theorem 1 (SOF, delay rate ḣ ≤ d)",
+    "theorem2": "Theorem 2 (DOF, delay rate ḣ ≤ d)",
+}
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _edges(v: np.ndarray, log: bool = False) -> np.ndarray:
+    v = np.asarray(v, float)
+    if len(v) == 1:
+        w = 0.1 * abs(v[0]) or 0.5
+        return np.array([v[0] - w, v[0] + w]) if not log else np.array([v[0] / 1.2, v[0] * 1.2])
+    x = np.log(v) if log else v
+    mid = 0.5 * (x[1:] + x[:-1])
+    e = np.concatenate([[x[0] - (mid[0] - x[0])], mid, [x[-1] + (x[-1] - mid[-1])]])
+    return np.exp(e) if log else e
+
+
+def _title(result, d=None) -> str:
+    what = "fixed-gain analysis" if result.kind == "fixed gain" else "synthesis (one design per column)"
+    cond = CONDITION_TEXT.get(result.condition, result.condition)
+    sysname = result.spec.get("system_name") or result.spec.get("system_ref", "")
+    t = f"{result.name} — {sysname}: {what}\n{cond}"
+    if d is not None and np.isfinite(d):
+        t += f", d = {d:g}"
+    return t
+
+
+def status_heatmap(result, *, d_index=None, ax=None):
+    """Status of every grid point over (h_max, γ), one panel per d, with the certified frontier
+    γ*(h_max) and the proven lower bound drawn on it. Returns the figure."""
+    plt = _plt()
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+    from matplotlib.lines import Line2D
+
+    order = ["", "certified", "not_certified", "infeasible", "error"]
+    cmap = ListedColormap([STATUS_STYLE[k][0] for k in order])
+    idx = range(len(result.d)) if d_index is None else [d_index]
+    idx = list(idx)
+    if ax is None:
+        ncol = min(len(idx), 3)
+        nrow = int(np.ceil(len(idx) / ncol))
+        fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 4.2 * nrow + 0.9), squeeze=False, constrained_layout=True)
+        axes = axes.ravel()
+    else:
+        fig, axes = ax.figure, np.array([ax])
+    g = result.gamma
+    logy = len(g) > 1 and g.max() / g.min() > 20
+    xe, ye = _edges(result.h_max), _edges(g, logy)
+    for k, i_d in enumerate(idx):
+        a = axes[k]
+        codes = np.vectorize(lambda s: order.index(s) if s in order else 4)(result.status[i_d].T) if result.status.size else None
+        a.pcolormesh(xe, ye, codes, cmap=cmap, vmin=-0.5, vmax=len(order) - 0.5, edgecolors="white", linewidth=0.4)
+        gs = result.gamma_star[i_d]
+        lb = result.lower_bound[i_d]
+        m = np.isfinite(gs)
+        if m.any():
+            a.plot(result.h_max[m], gs[m], "o-", color="black", lw=1.6, ms=3.5, label="γ*(h_max): smallest certified γ")
+        lbm = np.isfinite(lb) & (lb > 0)
+        if lbm.any():
+            a.plot(result.h_max[lbm], lb[lbm], "--", color="#D55E00", lw=1.6,
+                   label=("lower bound: constant-delay H∞ norm" if result.kind == "fixed gain"
+                          else "lower bound for every controller (feedthrough)"))
+        gh = result.gamma_hinf[i_d]
+        if np.isfinite(gh).any():
+            a.plot(result.h_max[np.isfinite(gh)], gh[np.isfinite(gh)], ":", color="#0072B2", lw=1.6,
+                   label="designed loop's constant-delay H∞ norm")
+        unst = np.isinf(lb)
+        if unst.any():
+            a.plot(result.h_max[unst], np.full(unst.sum(), ye[-1]), "v", color="#D55E00", ms=5, clip_on=False,
+                   label="unstable at some constant delay ≤ h_max")
+        a.set_xlim(xe[0], xe[-1])
+        a.set_ylim(ye[0], ye[-1])
+        if logy:
+            a.set_yscale("log")
+        a.set_xlabel("delay bound $h_{\\max}$ (s)")
+        a.set_ylabel("γ, bound on the L$_2$ gain (–)")
+        d = result.d[i_d]
+        a.set_title(_title(result, d) if k == 0 else (f"d = {d:g}" if np.isfinite(d) else ""), fontsize=9)
+    for a in axes[len(idx):]:
+        a.set_visible(False)
+    present = [s for s in order if (result.status == s).any()]
+    handles = [Patch(facecolor=STATUS_STYLE[s][0], edgecolor="0.6", label=STATUS_STYLE[s][1]) for s in order[1:] + [""] if s in present]
+    h2, l2 = axes[0].get_legend_handles_labels()
+    fig.legend(handles + h2, [h.get_label() for h in handles] + l2, loc="outside lower center", ncol=2, fontsize=8, frameon=False)
+    return fig
+
+
+def gamma_star_heatmap(result):
+    """γ*(h_max, d) of a Theorem 1/2 sweep as a heatmap with contour lines. Returns the figure."""
+    plt = _plt()
+    fig, a = plt.subplots(figsize=(6.2, 4.6), constrained_layout=True)
+    Z = np.ma.masked_invalid(result.gamma_star)
+    d = result.d
+    xe, ye = _edges(result.h_max), _edges(d)
+    a.set_facecolor("#DDDDDD")  # no certificate: grey
+    mesh = a.pcolormesh(xe, ye, Z, cmap="viridis", shading="flat")
+    cb = fig.colorbar(mesh, ax=a)
+    cb.set_label("γ* (smallest certified γ)")
+    if Z.count() >= 4 and len(d) >= 2 and len(result.h_max) >= 2:
+        try:
+            cs = a.contour(result.h_max, d, Z, colors="white", linewidths=0.9)
+            a.clabel(cs, fontsize=7, fmt="%.3g")
+        except (ValueError, TypeError):  # too few finite values for contours
+            pass
+    a.set_xlabel("delay bound $h_{\\max}$ (s)")
+    a.set_ylabel("delay-rate bound d (s/s)")
+    a.set_title(_title(result).replace("\n", "\n") + "\ngrey: no certified γ in the grid", fontsize=9)
+    return fig
+
+
+def save_figures(result, folder, formats=("png", "svg")) -> list[Path]:
+    """Write ``heatmap.{png,svg}`` (and ``gamma_star.{png,svg}`` for Theorem 1/2 sweeps with a d
+    axis) into ``folder``; returns the paths."""
+    plt = _plt()
+    folder = Path(folder)
+    figs = {"heatmap": status_heatmap(result)}
+    if result.rate_bound and len(result.d) >= 2:
+        figs["gamma_star"] = gamma_star_heatmap(result)
+    out = []
+    for name, fig in figs.items():
+        for fmt in formats:
+            p = folder / f"{name}.{fmt}"
+            tmp = p.with_name(f".{p.name}.tmp")
+            fig.savefig(tmp, dpi=150, format=fmt)
+            tmp.replace(p)
+            out.append(p)
+        plt.close(fig)
+    return out

@@ -1,0 +1,109 @@
+"""Where the columns run: in this process, in local worker processes, or on a Dask cluster.
+
+Each executor has ``submit(fn, *args) -> concurrent.futures.Future``, ``slots`` (how many tasks
+to keep in flight) and ``close()``; the coordinator waits on the futures with
+``concurrent.futures.wait``, so all three look the same to it.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing as mp
+import os
+
+from ..errors import InputError
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+class SerialExecutor:
+    """Runs each task at submission, in this process (``--workers 1``)."""
+
+    name = "serial"
+    slots = 1
+
+    def submit(self, fn, *args):
+        f = cf.Future()
+        f.set_result(fn(*args))
+        return f
+
+    def close(self):
+        pass
+
+    def describe(self) -> str:
+        return "1 worker (this process)"
+
+
+class LocalExecutor:
+    """A pool of spawned worker processes on this machine (one BLAS thread each)."""
+
+    name = "local"
+
+    def __init__(self, workers: int):
+        from ._work import init_local_worker
+
+        self.slots = int(workers)
+        saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+        for k in _THREAD_VARS:          # one thread per worker: N workers on N cores, no oversubscription
+            os.environ.setdefault(k, "1")
+        os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+        self._saved = saved
+        self.pool = cf.ProcessPoolExecutor(max_workers=self.slots, mp_context=mp.get_context("spawn"),
+                                           initializer=init_local_worker, initargs=(os.getpid(),))
+
+    def submit(self, fn, *args):
+        return self.pool.submit(fn, *args)
+
+    def close(self):
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+    def describe(self) -> str:
+        return f"{self.slots} local worker processes"
+
+
+class DaskExecutor:
+    """Tasks on an existing Dask distributed cluster (``--scheduler ADDRESS``); needs ``jaxdelay[dask]``."""
+
+    name = "dask"
+
+    def __init__(self, address: str, workers: int | None = None):
+        try:
+            from distributed import Client
+        except ImportError:
+            raise InputError("Dask distributed is not installed; pip install 'jaxdelay[dask]'", field="--scheduler") from None
+        try:
+            self.client = Client(address, timeout="10s")
+        except (OSError, TimeoutError) as e:
+            raise InputError(f"cannot connect to the Dask scheduler at {address!r} ({e.__class__.__name__}: {e})",
+                             field="--scheduler") from None
+        total = sum(self.client.nthreads().values()) or 1
+        self.slots = int(workers) if workers else total
+        self.executor = self.client.get_executor(pure=False)
+        self.address = address
+
+    def submit(self, fn, *args):
+        return self.executor.submit(fn, *args)
+
+    def close(self):
+        try:
+            self.executor.shutdown(wait=False)
+        finally:
+            self.client.close()
+
+    def describe(self) -> str:
+        return f"Dask cluster at {self.address} ({self.slots} tasks in flight)"
+
+
+def make_executor(workers: int | None, scheduler: str | None):
+    if scheduler:
+        return DaskExecutor(scheduler, workers)
+    n = default_workers() if workers is None else int(workers)
+    if n < 1:
+        raise InputError(f"must be >= 1, got {n}", field="--workers")
+    return SerialExecutor() if n == 1 else LocalExecutor(n)
+
+
+def default_workers() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover
+        return max(1, os.cpu_count() or 1)

@@ -1,0 +1,296 @@
+"""The coordinator: screen the grid, plan the columns that still need an SDP, run them on an
+executor, write each finished column to the database at once, export ``points.csv`` and pictures.
+
+Grid layout: axes (d, h_max, γ). A *column* is one (h_max, d) with all its γ values: one SDP
+(fixed gain) or one design (synthesis) decides every γ of it, because feasibility is monotone in
+γ. Synthesis columns of one d form chains along increasing h_max, each design warm-started from
+the previous one's certificate; a chain is split into as many contiguous pieces as there are
+workers to feed.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import math
+import sys
+import time
+from collections import deque
+from pathlib import Path
+
+from ..errors import InputError
+from ._screen import GAMMA_RTOL, DEFAULT_DELAYS, DEFAULT_SAMPLES, feedthrough_bound, frozen_norm, screen_gain
+from ._spec import SweepSpec
+from ._store import Store
+
+STATUSES = ("certified", "infeasible", "not_certified", "error")
+
+
+@dataclasses.dataclass
+class SweepSummary:
+    """What one ``run_sweep`` call did (and the state of the whole folder afterwards)."""
+
+    folder: str
+    name: str
+    kind: str
+    condition: str
+    n_points: int
+    n_columns: int
+    counts: dict
+    resumed: int                 # points already done when this run started
+    sdp_columns: int             # columns decided by an SDP / a design (whole folder)
+    sdp_solves: int              # SDP solves spent on them (designs: all their inner solves)
+    sdp_columns_run: int         # of which in this run
+    screened_points: int         # points decided by the screen alone
+    wall_time: float
+    executor: str
+    files: list
+
+    @property
+    def sdp_fraction(self) -> float:
+        return self.sdp_columns / self.n_points if self.n_points else 0.0
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["sdp_fraction"] = self.sdp_fraction
+        return d
+
+    def lines(self) -> list[str]:
+        c = self.counts
+        return [
+            f"{self.name}: {self.kind} sweep, {self.condition}, {self.n_points} points "
+            f"({c.get('certified', 0)} certified, {c.get('infeasible', 0)} infeasible, "
+            f"{c.get('not_certified', 0)} not_certified, {c.get('error', 0)} error)",
+            f"SDP work: {self.sdp_columns} {'designs' if self.kind == 'synthesis' else 'SDPs'} for {self.n_points} grid points "
+            f"({100 * self.sdp_fraction:.1f} %, {self.sdp_solves} solver calls); {self.screened_points} points decided by "
+            f"the JAX screen alone",
+            f"this run: {self.sdp_columns_run} columns solved, {self.resumed} points resumed, {self.wall_time:.1f} s on {self.executor}",
+            "wrote " + ", ".join(self.files),
+        ]
+
+
+def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
+              progress: bool = True, plot: bool = True) -> SweepSummary:
+    """Run (or resume) a sweep into folder ``out``. See the module docstring."""
+    from ._executors import make_executor
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError("exists and is not a folder", str(out), "--out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"cannot create the output folder ({e.strerror})", str(out), "--out") from None
+    store = Store(out, spec.digest(), spec.to_json())
+    try:
+        return _run(spec, store, out, workers, scheduler, progress, plot, t0, make_executor)
+    finally:
+        store.close()
+
+
+def _run(spec, store, out, workers, scheduler, progress, plot, t0, make_executor):
+    D, H, G = spec.shape
+    done_rows = store.points()
+    done = {(p["i_d"], p["i_h"], p["i_g"]) for p in done_rows if p["status"] != "error"}
+    resumed = len(done)
+
+    # 1. screen (stored, so a resume does not redo it)
+    scr = store.screen_rows()
+    if len(scr) < D * H:
+        scr = _screen(spec)
+        store.write_screen([{"i_d": a, "i_h": b, **v} for (a, b), v in scr.items()])
+
+    # 2. points the screen decides, written at once; the rest are open columns
+    screened_now, open_cols = [], {}
+    for i_d, d in enumerate(spec.d):
+        for i_h, h in enumerate(spec.h_max):
+            s = scr[(i_d, i_h)]
+            lb = s["lower_bound"] if s["lower_bound"] is not None else 0.0
+            missing = [i_g for i_g in range(G) if (i_d, i_h, i_g) not in done]
+            if not missing:
+                continue
+            pts, rest = [], []
+            for i_g in missing:
+                g = spec.gamma[i_g]
+                if not s["stable"]:
+                    pts.append(_point(spec, i_d, i_h, i_g, "infeasible", None, lb, "screen", s["message"]))
+                elif lb > 0 and g < lb * (1 - GAMMA_RTOL):
+                    pts.append(_point(spec, i_d, i_h, i_g, "infeasible", None, lb, "screen",
+                                      f"{s['message']} > γ = {g:.6g}" if spec.fixed_gain else f"{s['message']} > γ = {g:.6g}"))
+                else:
+                    rest.append(i_g)
+            col = None
+            if not rest:
+                col = {"i_d": i_d, "i_h": i_h, "h_max": h, "d": d, "gamma_star": None, "lower_bound": lb,
+                       "stable": s["stable"], "sdp": 0, "message": s["message"]}
+            if pts:
+                store.write_points(pts, col)
+                screened_now += pts
+            if rest:
+                open_cols[(i_d, i_h)] = rest
+
+    # 3. chains of columns
+    ex = make_executor(workers, scheduler) if open_cols else None
+    slots = ex.slots if ex else 1
+    chains = _chains(spec, open_cols, slots, store)
+
+    from tqdm import tqdm
+    bar = tqdm(total=spec.n_points, initial=resumed + len(screened_now), unit="pt", desc=spec.name, file=sys.stderr,
+               disable=not progress, dynamic_ncols=True, smoothing=0.05, leave=True)
+    sdp_run = 0
+    try:
+        if ex is not None:
+            sdp_run = _drive(spec, store, ex, chains, open_cols, scr, bar)
+    finally:
+        bar.close()
+        if ex is not None:
+            ex.close()
+
+    # 4. export
+    files = [str(store.export_csv())]
+    if plot:
+        from ._result import load_result
+        from ..plots import save_figures
+        files += [str(p) for p in save_figures(load_result(out), out)]
+    return _summary(spec, store, out, resumed, sdp_run, time.perf_counter() - t0, ex, files)
+
+
+def _screen(spec: SweepSpec) -> dict:
+    D, H, _ = spec.shape
+    if spec.fixed_gain:
+        from ..lmi.analysis import resolve_controller
+        plant, F, _ = resolve_controller(spec.system, spec.gain)
+        rows = screen_gain(plant, F, spec.h_max, n_delays=spec.screen.get("n_delays", DEFAULT_DELAYS),
+                           n_samples=spec.screen.get("n_samples", DEFAULT_SAMPLES))
+        # a constant delay has rate 0 <= d: the same necessary conditions hold for every d
+        return {(i_d, i_h): rows[i_h] for i_d in range(D) for i_h in range(H)}
+    lb, msg = feedthrough_bound(spec.system)
+    return {(i_d, i_h): {"stable": True, "lower_bound": lb, "abscissa": None, "h_worst": None, "message": msg}
+            for i_d in range(D) for i_h in range(H)}
+
+
+def _point(spec, i_d, i_h, i_g, status, gamma_star, lb, by, msg, gamma_hinf=None):
+    return {"i_d": i_d, "i_h": i_h, "i_g": i_g, "h_max": spec.h_max[i_h], "d": spec.d[i_d], "gamma": spec.gamma[i_g],
+            "status": status, "gamma_star": gamma_star, "lower_bound": lb, "gamma_hinf": gamma_hinf,
+            "decided_by": by, "message": msg}
+
+
+def _chains(spec, open_cols, slots, store):
+    """Lists of columns to run in order. Fixed gain: every column alone. Synthesis: per d, runs of
+    increasing h_max, split into contiguous pieces so that ``slots`` workers have work."""
+    if spec.fixed_gain:
+        return [deque([(c, None)]) for c in sorted(open_cols)]
+    from ..certificate import from_dict as cert_from_dict
+    finished = store.columns()
+    per_d = {}
+    for (i_d, i_h) in sorted(open_cols):
+        per_d.setdefault(i_d, []).append(i_h)
+    pieces = max(1, math.ceil(slots / max(1, len(per_d))))
+    chains = []
+    for i_d, hs in per_d.items():
+        k = min(pieces, len(hs))
+        bounds = [round(j * len(hs) / k) for j in range(k + 1)]
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            seg = hs[a:b]
+            warm = None  # the nearest finished column below, from an earlier run
+            below = [j for (dd, j), c in finished.items() if dd == i_d and j < seg[0] and c.get("certificate")]
+            if below:
+                try:
+                    warm = cert_from_dict(finished[(i_d, max(below))]["certificate"])
+                except Exception:  # a warm start is only a hint
+                    warm = None
+            chains.append(deque([((i_d, i_h), warm if j == 0 else "chain") for j, i_h in enumerate(seg)]))
+    return chains
+
+
+def _drive(spec, store, ex, chains, open_cols, scr, bar) -> int:
+    from ._work import design_column, fixed_gain_column
+
+    in_flight = {}
+    busy = set()
+    last_warm = {}
+    solved = 0
+
+    def submit(ci):
+        (i_d, i_h), warm = chains[ci].popleft()
+        if warm == "chain":
+            warm = last_warm.get(ci)
+        gam = [(i_g, spec.gamma[i_g]) for i_g in open_cols[(i_d, i_h)]]
+        h, d = spec.h_max[i_h], spec.d[i_d]
+        if spec.fixed_gain:
+            f = ex.submit(fixed_gain_column, spec.system, spec.gain, h, d, gam)
+        else:
+            f = ex.submit(design_column, spec.system, spec.controller, spec.nc, h, d, gam, warm, spec.design)
+        in_flight[f] = (ci, (i_d, i_h))
+        busy.add(ci)
+
+    def fill():
+        for ci in range(len(chains)):
+            if len(in_flight) >= ex.slots:
+                return
+            if ci not in busy and chains[ci]:
+                submit(ci)
+
+    fill()
+    while in_flight:
+        finished, _ = cf.wait(list(in_flight), return_when=cf.FIRST_COMPLETED)
+        for f in finished:
+            ci, (i_d, i_h) = in_flight.pop(f)
+            busy.discard(ci)
+            try:
+                res = f.result()
+            except Exception as e:  # a worker died (e.g. out of memory) or the cluster failed
+                res = {"error": f"worker failed: {e.__class__.__name__}: {e}", "wall_time": None, "worker": ""}
+            last_warm[ci] = res.get("warm")
+            pts, col = _column_rows(spec, i_d, i_h, open_cols[(i_d, i_h)], res, scr[(i_d, i_h)])
+            store.write_points(pts, col)
+            solved += 1 if "error" not in res else 0
+            bar.update(len(pts))
+        fill()
+    return solved
+
+
+def _column_rows(spec, i_d, i_h, open_g, res, s):
+    lb = s["lower_bound"]
+    h, d = spec.h_max[i_h], spec.d[i_d]
+    base = {"i_d": i_d, "i_h": i_h, "h_max": h, "d": d, "lower_bound": lb, "stable": s["stable"],
+            "wall_time": res.get("wall_time"), "worker": res.get("worker", "")}
+    if "error" in res:
+        pts = [_point(spec, i_d, i_h, i_g, "error", None, lb, "error", res["error"]) for i_g in open_g]
+        return pts, {**base, "sdp": 0, "message": res["error"]}
+    gs = res["gamma_star"]
+    ghinf = None
+    if not spec.fixed_gain and res.get("certificate"):
+        ghinf = _design_norm(spec, res["certificate"], h)
+    by = "sdp" if spec.fixed_gain else "design"
+    pts = [_point(spec, i_d, i_h, i_g, st, gs, lb, by, msg, ghinf) for i_g, st, msg in res["statuses"]]
+    col = {**base, "gamma_star": gs, "gamma_hinf": ghinf, "sdp": res.get("sdp", 1), "sdp_solves": res.get("sdp_solves", 0),
+           "iterations": res.get("iterations"), "certificate": res.get("certificate"), "message": res.get("message", "")}
+    return pts, col
+
+
+def _design_norm(spec, cert_dict, h):
+    """Constant-delay H∞ norm of the designed loop (a lower bound on its certified γ), or None."""
+    try:
+        from ..certificate import from_dict
+        from ..lmi.analysis import resolve_controller
+        cert = from_dict(cert_dict)
+        plant, F, _ = resolve_controller(spec.system, cert.controller)
+        v = frozen_norm(plant, F, h, n_samples=spec.screen.get("n_samples", DEFAULT_SAMPLES))
+        return v if math.isfinite(v) else None
+    except Exception:  # informative only; never fails a sweep
+        return None
+
+
+def _summary(spec, store, out, resumed, sdp_run, wall, ex, files):
+    pts = store.points()
+    counts = {s: 0 for s in STATUSES}
+    screened = 0
+    for p in pts:
+        counts[p["status"]] = counts.get(p["status"], 0) + 1
+        screened += p["decided_by"] == "screen"
+    cols = store.columns()
+    sdp = sum(1 for c in cols.values() if c["sdp"])
+    solves = sum(int(c["sdp_solves"] or 0) for c in cols.values())
+    return SweepSummary(str(out), spec.name, spec.kind, spec.condition, spec.n_points, spec.shape[0] * spec.shape[1], counts,
+                        resumed, sdp, solves, sdp_run, screened, wall, ex.describe() if ex else "no worker needed", files)

@@ -1,0 +1,314 @@
+"""Sweep specs (contract: ``sweeps/*.toml``): parsing, validation, and the canonical form that
+identifies a sweep in its output folder.
+
+Every error names the spec file and the field, and says how to fix it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._system import System, load_system, augment, gain_shape_error
+from ..errors import InputError
+
+TOP_KEYS = ("name", "description", "system", "controller", "nc", "condition", "gain", "grid", "design", "screen")
+GRID_KEYS = ("h_max", "gamma", "d")
+CONDITIONS = {"corollary1": False, "theorem1": True, "corollary2": False, "theorem2": True}
+SCREEN_KEYS = ("n_delays", "n_samples")
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep spec.
+
+    ``d`` is ``(None,)`` for Corollary 1/2 sweeps (any delay rate). ``gain`` is None for a
+    synthesis sweep, else the controller analysed: an F array (SOF) or a DOF dict.
+    """
+
+    source: str
+    name: str
+    description: str
+    system_ref: str
+    system: System
+    controller: str            # "sof" | "dof"
+    nc: int | None
+    rate_bound: bool           # Theorem 1/2 (d axis) vs Corollary 1/2
+    gain: Any
+    h_max: tuple[float, ...]
+    gamma: tuple[float, ...]
+    d: tuple[float | None, ...]
+    design: dict
+    screen: dict
+
+    @property
+    def fixed_gain(self) -> bool:
+        return self.gain is not None
+
+    @property
+    def condition(self) -> str:
+        return ("theorem" if self.rate_bound else "corollary") + ("2" if self.controller == "dof" else "1")
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """Grid shape (len d, len h_max, len gamma)."""
+        return len(self.d), len(self.h_max), len(self.gamma)
+
+    @property
+    def n_points(self) -> int:
+        a, b, c = self.shape
+        return a * b * c
+
+    @property
+    def kind(self) -> str:
+        return "fixed gain" if self.fixed_gain else "synthesis"
+
+    def canonical(self) -> dict:
+        """Everything that determines the results (not the file's name or comments)."""
+        def mat(M):
+            return np.asarray(M, float).tolist()
+        gain = None
+        if self.gain is not None:
+            gain = ({k: (mat(v) if isinstance(v, np.ndarray) else v) for k, v in self.gain.items()}
+                    if isinstance(self.gain, dict) else mat(self.gain))
+        return {
+            "system": {k: mat(getattr(self.system, k)) for k in ("A", "Ah", "Bw", "Bu", "Cz", "Du", "Dzw", "Cy", "Dyw")},
+            "controller": self.controller, "nc": self.nc, "condition": self.condition, "gain": gain,
+            "grid": {"h_max": list(self.h_max), "gamma": list(self.gamma), "d": list(self.d)},
+            "design": self.design, "screen": self.screen,
+        }
+
+    def digest(self) -> str:
+        return hashlib.sha256(json.dumps(self.canonical(), sort_keys=True).encode()).hexdigest()
+
+    def to_json(self) -> dict:
+        out = self.canonical()
+        out.update(source=self.source, name=self.name, description=self.description, system_ref=self.system_ref,
+                   system_name=self.system.name, kind=self.kind)
+        return out
+
+
+def _round(x: float) -> float:
+    return float(f"{x:.12g}")
+
+
+def _axis(value, source: str, field: str, *, positive: bool) -> tuple[float, ...]:
+    how = (f"give a list like [0.1, 0.2] or a range like {{start = 0.1, stop = 1.0, num = 10}} "
+           f"(or step = 0.1 instead of num)")
+    if isinstance(value, dict):
+        unknown = set(value) - {"start", "stop", "num", "step"}
+        if unknown:
+            raise InputError(f"unknown key {sorted(unknown)[0]!r} in the range; {how}", source, field)
+        for k in ("start", "stop"):
+            if k not in value:
+                raise InputError(f"a range needs {k}; {how}", source, field)
+            if not _is_num(value[k]):
+                raise InputError(f"{k} must be a number, got {value[k]!r}", source, f"{field}.{k}")
+        start, stop = float(value["start"]), float(value["stop"])
+        if ("num" in value) == ("step" in value):
+            raise InputError(f"a range needs exactly one of num and step; {how}", source, field)
+        if "num" in value:
+            num = value["num"]
+            if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+                raise InputError(f"num must be an integer >= 1, got {num!r}", source, f"{field}.num")
+            vals = np.linspace(start, stop, num)
+        else:
+            step = value["step"]
+            if not _is_num(step) or float(step) <= 0:
+                raise InputError(f"step must be a number > 0, got {step!r}", source, f"{field}.step")
+            if stop < start:
+                raise InputError(f"stop ({stop}) is below start ({start})", source, field)
+            num = int(math.floor((stop - start) / float(step) + 1e-9)) + 1
+            vals = start + float(step) * np.arange(num)
+        vals = [float(v) for v in vals]
+    elif isinstance(value, list):
+        if not value:
+            raise InputError(f"is empty; {how}", source, field)
+        for v in value:
+            if not _is_num(v):
+                raise InputError(f"entries must be numbers, got {v!r}", source, field)
+        vals = [float(v) for v in value]
+    elif _is_num(value):
+        vals = [float(value)]
+    else:
+        raise InputError(f"must be a list of numbers or a range, got {value!r}; {how}", source, field)
+    vals = [_round(v) for v in vals]
+    for v in vals:
+        if not math.isfinite(v) or (positive and v <= 0) or (not positive and v < 0):
+            raise InputError(f"values must be finite and {'> 0' if positive else '>= 0'}, got {v}", source, field)
+    if len(set(vals)) != len(vals):
+        raise InputError("values must be distinct", source, field)
+    return tuple(sorted(vals))
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))
+
+
+def _matrix(value, source, field) -> np.ndarray:
+    if _is_num(value):
+        value = [[value]]
+    if (not isinstance(value, list) or not value or not all(isinstance(r, list) and r for r in value)
+            or len({len(r) for r in value}) != 1 or not all(_is_num(x) for r in value for x in r)):
+        raise InputError("must be a matrix: a list of rows of numbers, like [[-7.1, 0.45]]", source, field)
+    return np.array(value, dtype=float)
+
+
+def _gain(value, spec_path: Path, source: str, system: System, controller: str, nc: int | None):
+    """An F array (SOF) or a DOF dict, from a matrix literal, a table, or a certificate file."""
+    if isinstance(value, str):
+        from ..certificate import load_certificate
+        p = Path(value)
+        if not p.is_absolute():
+            p = spec_path.parent / p
+        cert = load_certificate(str(p))
+        value = cert.controller
+        kind = value.get("kind")
+        if kind != controller:
+            raise InputError(f"the certificate {str(p)!r} holds a {kind} controller but controller = {controller!r}", source, "gain")
+        if kind == "sof":
+            value = value["F"]
+    if controller == "sof":
+        F = _matrix(value, source, "gain")
+        err = gain_shape_error(F, system.m, system.p, "gain")
+        if err:
+            raise InputError(err, source, "gain")
+        return F
+    if not isinstance(value, dict):
+        raise InputError("for controller = \"dof\" the gain is a table {Ac = .., Bc = .., Cc = .., Dc = ..} "
+                         "or a certificate file", source, "gain")
+    parts = {}
+    for k in ("Ac", "Bc", "Cc", "Dc"):
+        if k not in value:
+            raise InputError(f"the DOF gain needs {k}", source, f"gain.{k}")
+        parts[k] = _matrix(value[k], source, f"gain.{k}")
+    k_nc = parts["Ac"].shape[0]
+    if nc is not None and k_nc != nc:
+        raise InputError(f"Ac is {k_nc}×{parts['Ac'].shape[1]} but nc = {nc}", source, "gain.Ac")
+    from .._system import dof_to_Fbar
+    try:
+        Fbar = dof_to_Fbar(parts["Ac"], parts["Bc"], parts["Cc"], parts["Dc"])
+    except ValueError:
+        raise InputError("Ac, Bc, Cc, Dc have incompatible shapes (Ac nc×nc, Bc nc×p, Cc m×nc, Dc m×p)", source, "gain") from None
+    plant = augment(system, k_nc)
+    err = gain_shape_error(Fbar, plant.m, plant.p, "[[Dc, Cc], [Bc, Ac]]")
+    if err:
+        raise InputError(err, source, "gain")
+    return {"kind": "dof", "nc": int(k_nc), **parts}
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read and validate a sweep spec (TOML). Raises :class:`InputError` naming the file and field."""
+    path = Path(path)
+    source = str(path)
+    if not path.exists():
+        raise InputError("sweep spec not found", source)
+    if path.is_dir():
+        raise InputError("is a folder; give a sweep spec (.toml)", source)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"not valid TOML ({e})", source) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read the spec ({e.__class__.__name__})", source) from None
+    return spec_from_dict(data, source, base=path.parent)
+
+
+def spec_from_dict(data: dict, source: str = "<spec>", base: Path | None = None) -> SweepSpec:
+    base = Path(".") if base is None else Path(base)
+    unknown = set(data) - set(TOP_KEYS)
+    if unknown:
+        k = sorted(unknown)[0]
+        raise InputError(f"unknown key; expected one of {', '.join(TOP_KEYS)}", source, k)
+    name = data.get("name", Path(source).stem)
+    description = data.get("description", "")
+    for k, v in (("name", name), ("description", description)):
+        if not isinstance(v, str):
+            raise InputError("must be a string", source, k)
+
+    sysref = data.get("system")
+    if sysref is None:
+        raise InputError("is required: a system file (relative to the spec) or paper:1, paper:2, paper:3", source, "system")
+    if not isinstance(sysref, str):
+        raise InputError("must be a string: a system file or paper:1, paper:2, paper:3", source, "system")
+    if sysref.startswith("paper:"):
+        sys_path = sysref
+    else:
+        p = Path(sysref)
+        sys_path = str(p if p.is_absolute() else base / p)
+    try:
+        system = load_system(sys_path)
+    except InputError as e:
+        raise InputError(f"{e}", source, "system") from None
+
+    controller = data.get("controller", "sof")
+    if controller not in ("sof", "dof"):
+        raise InputError(f"must be \"sof\" or \"dof\", got {controller!r}", source, "controller")
+    nc = data.get("nc")
+    if controller == "dof":
+        if "gain" not in data and nc is None:
+            raise InputError("controller = \"dof\" needs nc = <controller order> (the paper uses 2 for Examples 1, 2 and 4 for Example 3)", source, "nc")
+        if nc is not None and (isinstance(nc, bool) or not isinstance(nc, int) or nc < 1):
+            raise InputError(f"must be an integer >= 1, got {nc!r}", source, "nc")
+    elif nc is not None:
+        raise InputError("nc is only used with controller = \"dof\"", source, "nc")
+
+    condition = data.get("condition", "corollary1")
+    if condition not in CONDITIONS:
+        raise InputError(f"must be \"corollary1\" or \"theorem1\" (or theorem2/corollary2 for DOF), got {condition!r}", source, "condition")
+    if condition.endswith("2") and controller != "dof":
+        raise InputError(f"{condition} is the DOF condition; use controller = \"dof\" or condition = \"{condition[:-1]}1\"", source, "condition")
+    rate = CONDITIONS[condition]
+
+    gain = None
+    if "gain" in data:
+        gain = _gain(data["gain"], base / "spec.toml", source, system, controller, nc)
+        if isinstance(gain, dict):
+            nc = gain["nc"]
+
+    grid = data.get("grid")
+    if not isinstance(grid, dict):
+        raise InputError("a [grid] table is required, with h_max and gamma (and d for theorem1)", source, "grid")
+    unknown = set(grid) - set(GRID_KEYS)
+    if unknown:
+        raise InputError(f"unknown axis; expected {', '.join(GRID_KEYS)}", source, f"grid.{sorted(unknown)[0]}")
+    for k in ("h_max", "gamma"):
+        if k not in grid:
+            raise InputError("is required", source, f"grid.{k}")
+    h_max = _axis(grid["h_max"], source, "grid.h_max", positive=True)
+    gamma = _axis(grid["gamma"], source, "grid.gamma", positive=True)
+    if rate:
+        if "d" not in grid:
+            raise InputError(f"{condition} bounds the delay rate: give grid.d (values >= 0)", source, "grid.d")
+        d = _axis(grid["d"], source, "grid.d", positive=False)
+    else:
+        if "d" in grid:
+            raise InputError(f"{condition} covers any delay rate and has no d axis; use condition = \"theorem1\" for a d axis",
+                             source, "grid.d")
+        d = (None,)
+
+    design = data.get("design", {})
+    if not isinstance(design, dict):
+        raise InputError("must be a table of options passed to jaxdelay.synthesis.design", source, "design")
+    for k in ("controller", "nc", "h_max", "d", "gamma", "warm_start"):
+        if k in design:
+            raise InputError(f"{k} is set by the sweep, not in [design]", source, f"design.{k}")
+    if gain is not None and design:
+        raise InputError("[design] options apply to synthesis sweeps only (this spec has a fixed gain)", source, "design")
+
+    screen = data.get("screen", {})
+    if not isinstance(screen, dict):
+        raise InputError("must be a table", source, "screen")
+    for k, v in screen.items():
+        if k not in SCREEN_KEYS:
+            raise InputError(f"unknown screening option; expected {', '.join(SCREEN_KEYS)}", source, f"screen.{k}")
+        if isinstance(v, bool) or not isinstance(v, int) or v < (2 if k == "n_delays" else 0):
+            raise InputError(f"must be an integer >= {2 if k == 'n_delays' else 0}, got {v!r}", source, f"screen.{k}")
+    return SweepSpec(source, name, description, sysref, system, controller, None if nc is None else int(nc), rate, gain,
+                     h_max, gamma, d, dict(design), dict(screen))

@@ -1,0 +1,195 @@
+"""The results database of a sweep folder (SQLite): one row per finished grid point, written at once.
+
+A column (h_max, d) of the grid is written in one transaction together with its points, so a
+``kill -9`` loses at most what was in flight and never leaves half a column. The spec's digest is
+stored on creation; opening the folder with a different spec is refused.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import sqlite3
+import time
+from pathlib import Path
+
+from ..errors import InputError
+
+DB_NAME = "results.sqlite"
+SCHEMA_VERSION = "1"
+POINT_FIELDS = ("h_max", "d", "gamma", "status", "gamma_star", "lower_bound", "gamma_hinf", "decided_by", "message")
+CSV_FIELDS = POINT_FIELDS
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT);
+CREATE TABLE IF NOT EXISTS points (
+    i_d INTEGER, i_h INTEGER, i_g INTEGER,
+    h_max REAL, d REAL, gamma REAL, status TEXT, gamma_star REAL, lower_bound REAL, gamma_hinf REAL,
+    decided_by TEXT, message TEXT, finished REAL,
+    PRIMARY KEY (i_d, i_h, i_g));
+CREATE TABLE IF NOT EXISTS columns (
+    i_d INTEGER, i_h INTEGER, h_max REAL, d REAL,
+    gamma_star REAL, lower_bound REAL, gamma_hinf REAL, stable INTEGER, sdp INTEGER, sdp_solves INTEGER,
+    iterations INTEGER, wall_time REAL, worker TEXT, certificate TEXT, message TEXT, finished REAL,
+    PRIMARY KEY (i_d, i_h));
+CREATE TABLE IF NOT EXISTS screen (
+    i_d INTEGER, i_h INTEGER, stable INTEGER, lower_bound REAL, abscissa REAL, h_worst REAL, message TEXT,
+    PRIMARY KEY (i_d, i_h));
+"""
+
+
+def _num(x):
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else (None if math.isnan(x) else x)
+
+
+class Store:
+    """SQLite results of one sweep folder. Only the coordinating process writes."""
+
+    def __init__(self, folder: str | Path, spec_digest: str | None = None, spec_json: dict | None = None, *, create: bool = True):
+        self.folder = Path(folder)
+        self.path = self.folder / DB_NAME
+        if not self.path.exists() and not create:
+            raise InputError(f"no sweep results here (no {DB_NAME}); run 'jaxdelay sweep SPEC --out {folder}' first", str(folder))
+        self.con = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        self.con.execute("PRAGMA synchronous=FULL")
+        self.con.executescript(_SCHEMA)
+        if spec_digest is not None:
+            self._check_spec(spec_digest, spec_json or {})
+
+    # -- identity --------------------------------------------------------------------------
+    def meta(self, key: str, default=None):
+        row = self.con.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return default if row is None else json.loads(row[0])
+
+    def set_meta(self, key: str, value) -> None:
+        self.con.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, json.dumps(value)))
+
+    def _check_spec(self, digest: str, spec_json: dict) -> None:
+        old = self.meta("spec_digest")
+        if old is None:
+            with self.transaction():
+                self.set_meta("schema", SCHEMA_VERSION)
+                self.set_meta("spec_digest", digest)
+                self.set_meta("spec", spec_json)
+                self.set_meta("created", time.time())
+            return
+        if old != digest:
+            before = self.meta("spec", {})
+            changed = _changed_fields(before, spec_json)
+            what = f" ({', '.join(changed)} changed)" if changed else ""
+            raise InputError(
+                f"holds the results of a different sweep{what}; results are never mixed: "
+                f"give a new --out folder, or delete this one to start over", str(self.folder), "--out")
+
+    # -- writing ---------------------------------------------------------------------------
+    def transaction(self):
+        return _Tx(self.con)
+
+    def write_screen(self, rows) -> None:
+        with self.transaction():
+            self.con.executemany("INSERT OR REPLACE INTO screen VALUES (?, ?, ?, ?, ?, ?, ?)",
+                                 [(r["i_d"], r["i_h"], int(r["stable"]), _num(r["lower_bound"]), _num(r["abscissa"]),
+                                   _num(r["h_worst"]), r.get("message", "")) for r in rows])
+
+    def screen_rows(self) -> dict:
+        cur = self.con.execute("SELECT i_d, i_h, stable, lower_bound, abscissa, h_worst, message FROM screen")
+        return {(a, b): {"stable": bool(s), "lower_bound": _back(lb), "abscissa": _back(ab), "h_worst": hw, "message": m}
+                for a, b, s, lb, ab, hw, m in cur}
+
+    def write_points(self, points, column: dict | None = None) -> None:
+        """Insert finished points (and optionally their column's summary) in one transaction."""
+        now = time.time()
+        with self.transaction():
+            self.con.executemany(
+                "INSERT OR REPLACE INTO points VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                [(p["i_d"], p["i_h"], p["i_g"], p["h_max"], p["d"], p["gamma"], p["status"], _num(p.get("gamma_star")),
+                  _num(p.get("lower_bound")), _num(p.get("gamma_hinf")), p.get("decided_by", ""), p.get("message", ""), now)
+                 for p in points])
+            if column is not None:
+                c = column
+                self.con.execute(
+                    "INSERT OR REPLACE INTO columns VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    (c["i_d"], c["i_h"], c["h_max"], c["d"], _num(c.get("gamma_star")), _num(c.get("lower_bound")),
+                     _num(c.get("gamma_hinf")), None if c.get("stable") is None else int(c["stable"]), int(c.get("sdp", 0)),
+                     int(c.get("sdp_solves", 0)), c.get("iterations"), _num(c.get("wall_time")), c.get("worker", ""),
+                     None if c.get("certificate") is None else json.dumps(c["certificate"]), c.get("message", ""), now))
+
+    # -- reading ---------------------------------------------------------------------------
+    def done_points(self) -> set[tuple[int, int, int]]:
+        return {tuple(r) for r in self.con.execute("SELECT i_d, i_h, i_g FROM points")}
+
+    def points(self) -> list[dict]:
+        cur = self.con.execute(f"SELECT i_d, i_h, i_g, {', '.join(POINT_FIELDS)} FROM points ORDER BY i_d, i_h, i_g")
+        names = ("i_d", "i_h", "i_g") + POINT_FIELDS
+        return [{k: (_back(v) if isinstance(v, float) else v) for k, v in zip(names, row)} for row in cur]
+
+    def columns(self) -> dict:
+        cur = self.con.execute("SELECT i_d, i_h, gamma_star, lower_bound, gamma_hinf, sdp, sdp_solves, iterations, wall_time, "
+                               "certificate, message FROM columns")
+        out = {}
+        for i_d, i_h, gs, lb, gh, sdp, solves, it, wt, cert, msg in cur:
+            out[(i_d, i_h)] = {"gamma_star": gs, "lower_bound": _back(lb), "gamma_hinf": _back(gh), "sdp": sdp,
+                               "sdp_solves": solves, "iterations": it, "wall_time": wt,
+                               "certificate": None if cert is None else json.loads(cert), "message": msg}
+        return out
+
+    def export_csv(self, path: str | Path | None = None) -> Path:
+        """Write ``points.csv`` (atomically) from the database."""
+        path = Path(path) if path is not None else self.folder / "points.csv"
+        tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(CSV_FIELDS)
+            for p in self.points():
+                w.writerow([_csv(p[k]) for k in CSV_FIELDS])
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        return path
+
+    def close(self) -> None:
+        self.con.close()
+
+
+def _back(v):
+    return v
+
+
+def _csv(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    return str(v)
+
+
+class _Tx:
+    def __init__(self, con):
+        self.con = con
+
+    def __enter__(self):
+        self.con.execute("BEGIN IMMEDIATE")
+        return self.con
+
+    def __exit__(self, et, ev, tb):
+        self.con.execute("COMMIT" if et is None else "ROLLBACK")
+        return False
+
+
+def _changed_fields(old: dict, new: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k in sorted(set(old) | set(new)):
+        if k in ("source", "name", "description", "system_ref", "system_name", "kind"):
+            continue
+        a, b = old.get(k), new.get(k)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += _changed_fields(a, b, f"{prefix}{k}.")
+        elif a != b:
+            out.append(f"{prefix}{k}")
+    return out

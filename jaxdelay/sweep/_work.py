@@ -1,0 +1,118 @@
+"""What a worker does for one column (h_max, d) of the grid: one SDP (fixed gain) or one design.
+
+These are plain module-level functions of picklable arguments, so the same code runs in this
+process, in local worker processes, and on Dask workers. They never raise: a failure comes back
+as ``{"error": message}`` and becomes status ``error`` for the column's open points.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import socket
+import time
+import traceback
+
+
+def _worker_id() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _statuses(system, cert, gammas, gamma_star, why_below: str):
+    """Certified at each γ ≥ γ* once the certificate re-verifies there; not_certified below."""
+    from ..verify import verify
+
+    out = []
+    for i_g, g in gammas:
+        if cert is not None and g >= gamma_star:
+            c = dataclasses.replace(cert, gamma=float(g))
+            rep = verify(system, c)
+            if rep.certified:
+                out.append((i_g, "certified", f"certificate of γ* = {gamma_star:.6g} verified at γ = {g:.6g}"))
+            else:
+                out.append((i_g, "not_certified", "certificate did not re-verify at this γ: " + "; ".join(rep.reasons)))
+        else:
+            out.append((i_g, "not_certified", why_below))
+    return out
+
+
+def fixed_gain_column(system, controller, h_max: float, d, gammas) -> dict:
+    """Smallest certified γ of a fixed controller at (h_max, d): one SDP decides every γ of the
+    column, because feasibility is monotone in γ."""
+    t0 = time.perf_counter()
+    try:
+        from ..lmi.analysis import analyze
+
+        r = analyze(system, controller, float(h_max), d)
+        gs = r.gamma if r.certified else None
+        why = (f"the LMI's minimum γ for this gain is {gs:.6g}" if r.certified
+               else "the LMI is not feasible for this gain: " + "; ".join(r.reasons))
+        statuses = _statuses(system, r.certificate, gammas, gs if gs is not None else math.inf, why)
+        return {"gamma_star": gs, "certificate": None if r.certificate is None else r.certificate.to_dict(),
+                "statuses": statuses, "sdp": 1, "sdp_solves": len(r.attempts), "iterations": None,
+                "wall_time": time.perf_counter() - t0, "worker": _worker_id(), "F": None, "warm": None,
+                "message": "" if r.certified else "; ".join(r.reasons)}
+    except Exception as e:  # noqa: BLE001 - reported as status "error"
+        return {"error": f"{e.__class__.__name__}: {e}", "traceback": traceback.format_exc(),
+                "wall_time": time.perf_counter() - t0, "worker": _worker_id()}
+
+
+def design_column(system, controller: str, nc, h_max: float, d, gammas, warm_start, options: dict) -> dict:
+    """One ``design`` minimising γ at (h_max, d), warm-started from the neighbouring column.
+
+    γ* certifies every γ ≥ γ* of the column (each re-verified at its own γ); below γ* the answer is
+    open (not_certified), unless the screen proved it infeasible.
+    """
+    t0 = time.perf_counter()
+    try:
+        from ..synthesis import design
+
+        kw = dict(options)
+        if controller == "dof":
+            kw["nc"] = nc
+        r = design(system, float(h_max), d, controller=controller, warm_start=warm_start, **kw)
+        cert = r.certificate if r.certified else None
+        gs = float(r.gamma) if cert is not None else None
+        if cert is not None:
+            gs = float(cert.gamma)
+        why = (f"the design's smallest certified γ here is {gs:.6g}" if gs is not None
+               else "the design found no certified controller: " + "; ".join(getattr(r, "reasons", []) or [str(r.status)]))
+        statuses = _statuses(system, cert, gammas, gs if gs is not None else math.inf, why)
+        F = None
+        if cert is not None:
+            F = cert.gain()
+        iters = getattr(r, "iterations", None)
+        solves = getattr(r, "sdp_solves", None)
+        if solves is None:
+            solves = 2 * int(iters or 0) or 1
+        return {"gamma_star": gs, "certificate": None if cert is None else cert.to_dict(), "statuses": statuses,
+                "sdp": 1, "sdp_solves": int(solves), "iterations": None if iters is None else int(iters),
+                "wall_time": time.perf_counter() - t0, "worker": _worker_id(), "F": F,
+                "warm": cert if cert is not None else warm_start,
+                "message": "" if cert is not None else "; ".join(getattr(r, "reasons", []) or [])}
+    except Exception as e:  # noqa: BLE001
+        return {"error": f"{e.__class__.__name__}: {e}", "traceback": traceback.format_exc(),
+                "wall_time": time.perf_counter() - t0, "worker": _worker_id(), "warm": warm_start}
+
+
+# -- local worker processes ----------------------------------------------------------------
+
+
+def init_local_worker(parent_pid: int) -> None:
+    """Initializer of local worker processes: float64 on, and exit when the coordinator dies
+    (so a ``kill -9`` of ``jaxdelay sweep`` leaves no orphans burning the CPU)."""
+    import threading
+
+    try:
+        import jax
+        jax.config.update("jax_enable_x64", True)
+    except Exception:  # pragma: no cover
+        pass
+
+    def watch():
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
