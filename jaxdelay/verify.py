@@ -179,6 +179,10 @@ def verify(system: System, cert: Certificate, *, interior_samples: int = 0, seed
             interior = _interior_check(plant, cert, F, interior_samples, seed)
             notes.append(f"interior: {interior['passed']} of {interior['samples']} sampled points satisfy Ω < 0 "
                          f"(worst relative margin {interior['worst_margin']:.3g}); evidence, not a proof")
+            if interior["passed"] < interior["samples"]:
+                a = ", ".join(f"{x:.3g}" for x in interior["worst_alpha"])
+                reasons.append(f"Ω is not negative definite inside the polytope: at weights α = ({a}) its relative "
+                               f"λ_max is {-interior['worst_margin']:.3g} (the vertex LMIs hold, the interior fails)")
     certified = not reasons
     valid = [v for k, v in margins.items() if np.isfinite(v)]
     marginal = bool(certified and valid and min(valid) < MARGINAL)
@@ -188,15 +192,19 @@ def verify(system: System, cert: Certificate, *, interior_samples: int = 0, seed
 
 
 def _interior_check(plant, cert, F, samples, seed):
-    rng = np.random.default_rng(seed)
-    N = plant.n_vertices
-    alphas = rng.dirichlet(np.ones(N), size=samples)
-    worst = np.inf
-    passed = 0
-    sym = {k: None if getattr(cert, k) is None else 0.5 * (getattr(cert, k) + getattr(cert, k).T) for k in "PQRS"}
-    for a in alphas:
-        v = plant.at(a)
-        m = _rel_margin(omega(v, F, sym["P"], sym["Q"], sym["R"], sym["S"], cert.h_max, cert.gamma ** 2, cert.d), negative=True)
-        worst = min(worst, m)
-        passed += m > 0
-    return {"samples": int(samples), "passed": int(passed), "worst_margin": float(worst)}
+    """Ω̂ < 0 at sampled interior points and edge points (batched JAX, :mod:`jaxdelay.interior`).
+
+    Evidence, not a proof: a finite sample in float64. Margins are relative, as at the vertices.
+    """
+    from .interior import interior_margins
+
+    res = interior_margins(plant, F, cert.P, cert.Q, cert.R, cert.S, cert.h_max, cert.gamma, cert.d,
+                           samples=int(samples), seed=seed)
+    m = np.where(np.isfinite(res.margins), res.margins, -np.inf)
+    inside = res.kind > 0  # vertices are decided exactly above; report only the other points
+    mi = m[inside]
+    k = int(np.argmin(mi)) if mi.size else None
+    return {"samples": int(mi.size), "passed": int((mi > 0).sum()), "worst_margin": float(mi[k]) if mi.size else float("nan"),
+            "worst_alpha": res.alpha[inside][k].tolist() if mi.size else None,
+            "edge_points": int((res.kind == 1).sum()), "dirichlet_samples": int((res.kind == 2).sum()),
+            "proof": False, "method": "float64 eigenvalues of Ω̂(α) at sampled α (batched JAX); evidence, not a proof"}
