@@ -39,7 +39,8 @@ def sigma_max(A, Ah, B, C, D, h, w):
         lam = Gm[..., 0, 0].real
     else:
         lam = jnp.linalg.eigvalsh(Gm)[..., -1]
-    return jnp.sqrt(jnp.maximum(lam, 0.0))
+    pos = lam > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, lam, 1.0)), 0.0)   # no inf·0 in the derivative at 0
 
 
 def _peak_one(A, Ah, B, C, D, h, grid, candidates, rounds, zoom, nroots, N, newton):
@@ -83,7 +84,7 @@ def _peak_one(A, Ah, B, C, D, h, grid, candidates, rounds, zoom, nroots, N, newt
     # The peak value, differentiable in the matrices and h at the (fixed) peak frequency.
     peak = sigma_max(A, Ah, B, C, D, h, w_star[None])[0]
     # ω → ∞ limit: σ_max(D).
-    Dinf = sigma_max(jnp.zeros_like(A), jnp.zeros_like(Ah), jnp.zeros_like(B), C, D, h, jnp.ones((1,), fdt))[0]
+    Dinf = sigma_max(-jnp.eye(A.shape[-1], dtype=fdt), jnp.zeros_like(Ah), jnp.zeros_like(B), jnp.zeros_like(C), D, 0.0, jnp.ones((1,), fdt))[0]
     peak = jnp.maximum(peak, Dinf)
     return jnp.where(alpha < 0, peak, jnp.inf), alpha, w_star
 

@@ -46,22 +46,24 @@ def generator_matrix(A, Ah, h, N: int = DEFAULT_NODES):
     return jnp.concatenate([top, jnp.broadcast_to(lower, A.shape[:-2] + lower.shape)], axis=-2)
 
 
-def _newton(A, Ah, h, s, iters: int):
-    """Newton on det M(s), M(s) = sI − A − A_h e^{−sh}: s ← s − 1 / tr(M⁻¹ M′), M′ = I + h A_h e^{−sh}.
-
-    A, Ah (n, n) real; h scalar; s (k,) complex. Returns the refined s and |Δs| of the last step.
-    """
+def _newton_step(A, Ah, h, s):
+    """One Newton step on det M(s), M(s) = sI − A − A_h e^{−sh}: Δ = 1 / tr(M⁻¹ M′), M′ = I + h A_h e^{−sh}."""
     cdt = s.dtype
     n = A.shape[-1]
     I = jnp.eye(n, dtype=cdt)
     Ac, Ahc = A.astype(cdt), Ah.astype(cdt)
+    e = jnp.exp(-s * h)[:, None, None]
+    M = s[:, None, None] * I - Ac - Ahc * e
+    Mp = I + h * Ahc * e
+    return 1.0 / jnp.trace(jnp.linalg.solve(M, Mp), axis1=-2, axis2=-1)
+
+
+def _newton(A, Ah, h, s, iters: int):
+    """``iters`` Newton steps (no derivative); returns the refined s and |Δs| of the last step."""
+    A, Ah, h = (jax.lax.stop_gradient(x) for x in (A, Ah, h))
 
     def step(s, _):
-        e = jnp.exp(-s * h)[:, None, None]
-        M = s[:, None, None] * I - Ac - Ahc * e
-        Mp = I + h * Ahc * e
-        tr = jnp.trace(jnp.linalg.solve(M, Mp), axis1=-2, axis2=-1)
-        ds = 1.0 / tr
+        ds = _newton_step(A, Ah, h, s)
         ds = jnp.where(jnp.isfinite(ds), ds, 0.0)
         return s - ds, jnp.abs(ds)
 
@@ -95,7 +97,11 @@ def _roots_one(A, Ah, h, num: int, N: int, newton: int):
     s_ref, last = _newton(A, Ah, h, s_in, newton)
     # Keep the polished root only where Newton settled near its start (it did not jump to another root).
     ok = jnp.isfinite(s_ref) & (jnp.abs(s_ref - s_in) <= 1e-2 * (1.0 + jnp.abs(s_in))) & (last <= 1e-6 * (1.0 + jnp.abs(s_ref)))
-    s = jnp.where(ok, s_ref, s_in + 0.0 * s_ref)
+    s = jnp.where(ok, s_ref, s_in)
+    # One more Newton step, differentiable: at a converged root its derivative is the implicit
+    # function theorem's ds/dp = −(∂det/∂p)/(∂det/∂s). Unconverged starts get no derivative.
+    ds = _newton_step(A, Ah, h, s)
+    s = jnp.where(ok & jnp.isfinite(ds), s - jnp.where(ok & jnp.isfinite(ds), ds, 0.0), s)
     s = jnp.where(finite, s, start)
     order = jnp.argsort(-s.real)
     return s[order], ok[order] | ~finite[order]
