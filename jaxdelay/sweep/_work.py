@@ -14,6 +14,19 @@ import time
 import traceback
 
 
+def _prepare() -> None:
+    """Float64 for any JAX use in a worker; an optional per-column pause (the tests' hook for
+    killing a sweep in the middle: ``JAXDELAY_SWEEP_TEST_DELAY`` seconds)."""
+    try:
+        import jax
+        jax.config.update("jax_enable_x64", True)
+    except Exception:  # pragma: no cover
+        pass
+    delay = os.environ.get("JAXDELAY_SWEEP_TEST_DELAY")
+    if delay:
+        time.sleep(float(delay))
+
+
 def _worker_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
@@ -41,6 +54,7 @@ def fixed_gain_column(system, controller, h_max: float, d, gammas) -> dict:
     column, because feasibility is monotone in γ."""
     t0 = time.perf_counter()
     try:
+        _prepare()
         from ..lmi.analysis import analyze
 
         r = analyze(system, controller, float(h_max), d)
@@ -65,6 +79,7 @@ def design_column(system, controller: str, nc, h_max: float, d, gammas, warm_sta
     """
     t0 = time.perf_counter()
     try:
+        _prepare()
         from ..synthesis import design
 
         kw = dict(options)

@@ -1,0 +1,274 @@
+"""Sweeps: spec validation, honest statuses, resume after kill -9, refusal of a changed spec,
+local workers and a Dask cluster giving the same map."""
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxdelay import load_system
+from jaxdelay.sweep import load_spec, load_result, run_sweep, spec_from_dict
+from jaxdelay.verify import verify
+from jaxdelay.certificate import from_dict as cert_from_dict
+
+F2 = [[-151.5769, -36.6976]]          # the paper's Example 2 SOF gain
+H_GRID = [0.2, 0.6, 1.0, 1.4]
+G_GRID = [1.5, 2.01, 2.05, 2.2, 3.0]
+
+
+def write_spec(folder: Path, name="s.toml", **over) -> Path:
+    body = {
+        "system": '"paper:2"', "controller": '"sof"', "condition": '"corollary1"', "gain": str(F2),
+        "grid_h": str(H_GRID), "grid_g": str(G_GRID), "extra": "",
+    }
+    body.update(over)
+    text = (f"system = {body['system']}\ncontroller = {body['controller']}\ncondition = {body['condition']}\n"
+            + (f"gain = {body['gain']}\n" if body["gain"] else "") + body["extra"] + "\n"
+            f"[grid]\nh_max = {body['grid_h']}\ngamma = {body['grid_g']}\n" + body.get("grid_extra", "")
+            + "\n[screen]\nn_delays = 9\nn_samples = 0\n")
+    p = folder / name
+    p.write_text(text)
+    return p
+
+
+def cli(*args):
+    """Run the CLI in this process; returns (exit code, stdout, stderr)."""
+    import io
+    from contextlib import redirect_stderr, redirect_stdout
+    from jaxdelay.cli import main
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        with pytest.raises(SystemExit) as e:
+            main(list(args))
+    return e.value.code, out.getvalue(), err.getvalue()
+
+
+def read_csv(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+# -- spec validation ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("over, field", [
+    ({"controller": '"pid"'}, "controller"),
+    ({"condition": '"theorem9"'}, "condition"),
+    ({"gain": "[[1.0, 2.0, 3.0]]"}, "gain"),
+    ({"grid_g": "[1.0, -2.0]"}, "grid.gamma"),
+    ({"grid_h": "{start = 0.1, stop = 1.0}"}, "grid.h_max"),
+    ({"grid_h": "[]"}, "grid.h_max"),
+    ({"grid_extra": "d = [0.0, 0.5]\n"}, "grid.d"),          # d axis with corollary1
+    ({"condition": '"theorem1"'}, "grid.d"),                 # theorem1 without d
+    ({"extra": "bogus = 1\n"}, "bogus"),
+    ({"system": '"missing.toml"'}, "system"),
+    ({"controller": '"dof"', "gain": ""}, "nc"),
+])
+def test_bad_spec_exit_2_names_field(tmp_path, over, field):
+    spec = write_spec(tmp_path, **over)
+    code, out, err = cli("sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", "1", "--no-progress")
+    assert code == 2, err
+    assert err.startswith("error: ") and str(spec) in err and f"'{field}'" in err, err
+    assert "Traceback" not in err and out == ""
+
+
+def test_spec_ranges_and_canonical_digest(tmp_path):
+    s = spec_from_dict({"system": "paper:2", "grid": {"h_max": {"start": 0.05, "stop": 1.0, "step": 0.05},
+                                                      "gamma": {"start": 1.0, "stop": 3.0, "num": 5}}})
+    assert len(s.h_max) == 20 and s.h_max[0] == 0.05 and s.h_max[-1] == 1.0 and s.h_max[2] == 0.15
+    assert s.gamma == (1.0, 1.5, 2.0, 2.5, 3.0) and s.d == (None,) and not s.fixed_gain
+    s2 = spec_from_dict({"system": "paper:2", "name": "other", "grid": {"h_max": list(s.h_max), "gamma": list(s.gamma)}})
+    assert s.digest() == s2.digest()           # names and comments do not change the sweep
+    s3 = spec_from_dict({"system": "paper:2", "grid": {"h_max": list(s.h_max), "gamma": [1.0, 2.0]}})
+    assert s3.digest() != s.digest()
+
+
+# -- a fixed-gain sweep end to end --------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The small fixed-gain sweep, run once in this process (the map other tests compare with)."""
+    d = tmp_path_factory.mktemp("ref")
+    spec = write_spec(d)
+    summary = run_sweep(load_spec(spec), d / "out", workers=1, progress=False)
+    return spec, d / "out", summary
+
+
+def test_fixed_gain_statuses_are_honest(reference):
+    spec, out, summary = reference
+    rows = read_csv(out / "points.csv")
+    assert len(rows) == len(H_GRID) * len(G_GRID)
+    assert {(float(r["h_max"]), float(r["gamma"])) for r in rows} == {(h, g) for h in H_GRID for g in G_GRID}
+    system = load_system("paper:2")
+    res = load_result(out)
+    con = sqlite3.connect(out / "results.sqlite")
+    certs = {h: c for h, c in con.execute("SELECT h_max, certificate FROM columns WHERE certificate IS NOT NULL")}
+    for r in rows:
+        h, g, st = float(r["h_max"]), float(r["gamma"]), r["status"]
+        lb = float(r["lower_bound"]) if r["lower_bound"] else 0.0
+        if st == "certified":
+            # the column's certificate, re-verified here independently at this γ
+            import json, dataclasses
+            c = cert_from_dict(json.loads(certs[h]))
+            assert float(r["gamma_star"]) <= g
+            assert verify(system, dataclasses.replace(c, gamma=g)).certified
+        elif st == "infeasible":
+            assert r["decided_by"] == "screen"
+            assert lb == float("inf") or g < lb  # the constant-delay H∞ norm really exceeds γ
+        elif st == "not_certified":
+            assert (not r["gamma_star"]) or g < float(r["gamma_star"])
+            assert g >= lb * (1 - 1e-8)
+    statuses = {r["status"] for r in rows}
+    assert {"certified", "infeasible"} <= statuses
+    # γ = 1.5 is below the loop's H∞ norm (≈ 2.0) at every h_max: proven, no SDP needed there
+    assert all(r["status"] == "infeasible" for r in rows if float(r["gamma"]) == 1.5)
+    # SDPs only where open, at most one per column
+    assert summary.sdp_columns <= len(H_GRID) and summary.sdp_columns >= 1
+    assert res.status.shape == (1, len(H_GRID), len(G_GRID)) and (res.status != "").all()
+    assert (out / "heatmap.png").stat().st_size > 1000 and (out / "heatmap.svg").exists()
+    # monotone in γ: once certified in a column, certified above
+    for i_h in range(len(H_GRID)):
+        col = list(res.status[0, i_h])
+        if "certified" in col:
+            k = col.index("certified")
+            assert all(s == "certified" for s in col[k:])
+
+
+def test_unstable_gain_is_infeasible_everywhere(tmp_path):
+    spec = write_spec(tmp_path, gain="[[151.5769, -36.6976]]", grid_h="[0.2, 0.6]", grid_g="[2.0, 50.0]")
+    summary = run_sweep(load_spec(spec), tmp_path / "o", workers=1, progress=False, plot=False)
+    rows = read_csv(tmp_path / "o" / "points.csv")
+    assert {r["status"] for r in rows} == {"infeasible"}
+    assert all("unstable" in r["message"] for r in rows)
+    assert summary.sdp_columns == 0                   # nothing left open, no SDP spent
+
+
+def test_rerun_resumes_and_changed_spec_is_refused(reference, tmp_path):
+    spec, out, _ = reference
+    before = sqlite3.connect(out / "results.sqlite").execute("SELECT i_d, i_h, i_g, status, finished FROM points").fetchall()
+    code, _, err = cli("sweep", str(spec), "--out", str(out), "--workers", "1", "--no-progress", "--no-plot")
+    assert code == 0, err
+    after = sqlite3.connect(out / "results.sqlite").execute("SELECT i_d, i_h, i_g, status, finished FROM points").fetchall()
+    assert sorted(before) == sorted(after)            # nothing recomputed
+    assert "0 columns solved" in err
+    changed = write_spec(tmp_path, name="changed.toml", grid_g="[1.5, 2.5]")
+    code, _, err = cli("sweep", str(changed), "--out", str(out), "--workers", "1", "--no-progress")
+    assert code == 2 and "grid.gamma" in err and "different sweep" in err, err
+    code, _, err = cli("sweep", str(write_spec(tmp_path, name="g.toml", gain="[[-130.0, -31.0]]")), "--out", str(out),
+                       "--workers", "1", "--no-progress")
+    assert code == 2 and "gain" in err, err
+
+
+def test_kill_9_loses_nothing(reference, tmp_path):
+    """A real ``kill -9`` of ``jaxdelay sweep`` mid-run; the rerun completes the map with every
+    point exactly once, keeps what was written, and matches the uninterrupted run."""
+    spec, ref_out, _ = reference
+    out = tmp_path / "k"
+    env = dict(os.environ, JAXDELAY_SWEEP_TEST_DELAY="0.6")
+    cmd = [sys.executable, "-m", "jaxdelay", "sweep", str(spec), "--out", str(out), "--workers", "2", "--no-progress", "--no-plot"]
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    db = out / "results.sqlite"
+    deadline = time.time() + 90
+    n_sdp_cols = 0
+    while time.time() < deadline and p.poll() is None:
+        if db.exists():
+            try:
+                n_sdp_cols = sqlite3.connect(db, timeout=5).execute("SELECT COUNT(*) FROM columns WHERE sdp = 1").fetchone()[0]
+            except sqlite3.OperationalError:
+                n_sdp_cols = 0
+            if n_sdp_cols >= 1:
+                break
+        time.sleep(0.05)
+    assert p.poll() is None, "sweep finished before it could be killed: " + p.stderr.read().decode()
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait(10)
+    con = sqlite3.connect(db)
+    kept = con.execute("SELECT i_d, i_h, i_g, status, finished FROM points").fetchall()
+    con.close()
+    total = len(H_GRID) * len(G_GRID)
+    assert 0 < len(kept) < total
+    # worker processes notice their coordinator is gone and exit
+    time.sleep(1.5)
+    r = subprocess.run(cmd, env=dict(os.environ), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    con = sqlite3.connect(db)
+    rows = con.execute("SELECT i_d, i_h, i_g, status, finished FROM points").fetchall()
+    assert len(rows) == total and len({r[:3] for r in rows}) == total
+    assert set(kept) <= set(rows)                       # what survived was kept, not redone
+    ref = {r["h_max"] + "/" + r["gamma"]: r["status"] for r in read_csv(ref_out / "points.csv")}
+    got = {r["h_max"] + "/" + r["gamma"]: r["status"] for r in read_csv(out / "points.csv")}
+    assert got == ref
+
+
+def test_plot_command_redraws(reference, tmp_path):
+    _, out, _ = reference
+    (out / "heatmap.png").unlink()
+    code, o, err = cli("plot", str(out), "--json")
+    assert code == 0, err
+    assert (out / "heatmap.png").exists() and '"files"' in o
+    code, _, err = cli("plot", str(tmp_path))
+    assert code == 2 and "results.sqlite" in err
+
+
+def test_dask_local_cluster_matches_local_run(reference, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec, ref_out, _ = reference
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        summary = run_sweep(load_spec(spec), tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False, plot=False)
+    assert summary.executor.startswith("Dask")
+    ref = read_csv(ref_out / "points.csv")
+    got = read_csv(tmp_path / "dask" / "points.csv")
+    key = lambda r: (r["h_max"], r["gamma"])
+    assert [(key(r), r["status"]) for r in got] == [(key(r), r["status"]) for r in ref]
+    for a, b in zip(got, ref):
+        if a["gamma_star"]:
+            assert float(a["gamma_star"]) == pytest.approx(float(b["gamma_star"]), rel=1e-6)
+
+
+def test_bad_scheduler_address_is_exit_2(reference, tmp_path):
+    pytest.importorskip("distributed")
+    spec, _, _ = reference
+    code, _, err = cli("sweep", str(spec), "--out", str(tmp_path / "x"), "--scheduler", "tcp://127.0.0.1:1", "--no-progress")
+    assert code == 2 and "--scheduler" in err, err
+
+
+# -- synthesis sweeps (the plumbing, with a stand-in for design) ----------------------------
+
+def test_synthesis_columns_chain_warm_starts(tmp_path, monkeypatch):
+    """Each column calls design once, warm-started from the previous h_max's certificate; every
+    γ ≥ γ* is certified (re-verified), γ below the feedthrough bound √2 is infeasible for every
+    controller, the rest not_certified."""
+    from jaxdelay.lmi.analysis import analyze
+
+    calls = []
+
+    def fake_design(system, h_max, d=None, *, controller="sof", nc=None, gamma=None, warm_start=None, **kw):
+        calls.append((h_max, warm_start))
+        r = analyze(system, np.array(F2), h_max, d)
+        return types.SimpleNamespace(certified=r.certified, gamma=r.gamma, certificate=r.certificate, iterations=3,
+                                     status=r.status, reasons=r.reasons)
+
+    mod = types.ModuleType("jaxdelay.synthesis")
+    mod.design = fake_design
+    monkeypatch.setitem(sys.modules, "jaxdelay.synthesis", mod)
+    spec = write_spec(tmp_path, gain="", grid_h="[0.2, 0.6, 1.0]", grid_g="[1.2, 1.9, 2.1, 3.0]")
+    summary = run_sweep(load_spec(spec), tmp_path / "o", workers=1, progress=False)
+    assert [c[0] for c in calls] == [0.2, 0.6, 1.0]
+    assert calls[0][1] is None and calls[1][1] is not None and calls[1][1].h_max == 0.2 and calls[2][1].h_max == 0.6
+    res = load_result(tmp_path / "o")
+    assert (res.status[0, :, 0] == "infeasible").all()            # 1.2 < √2: no controller at all
+    assert (res.status[0, :, 1] == "not_certified").all()         # 1.9: open (LMI gap)
+    assert (res.status[0, :, 3] == "certified").all()
+    assert np.allclose(res.lower_bound[0], np.sqrt(2))
+    assert np.isfinite(res.gamma_star[0]).all() and np.isfinite(res.gamma_hinf[0]).all()
+    assert (res.gamma_hinf[0] <= res.gamma_star[0]).all()         # the designed loop's norm is below its certificate
+    assert summary.sdp_columns == 3 and summary.sdp_solves == 18
