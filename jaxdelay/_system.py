@@ -283,7 +283,10 @@ def _as_matrix(value, source, field, name, vertex, nv) -> np.ndarray:
         for x in row:
             if isinstance(x, bool) or not isinstance(x, (int, float, np.floating, np.integer)):
                 raise InputError(f"{name}{where} has a non-numeric entry {x!r}", source, field)
-        rows.append([float(x) for x in row])
+        try:
+            rows.append([float(x) for x in row])
+        except OverflowError:
+            raise InputError(f"{name}{where} has an entry too large for a float", source, field) from None
     widths = {len(r) for r in rows}
     if len(widths) != 1 or 0 in widths:
         raise InputError(f"{name}{where} has rows of different lengths {sorted(widths)}", source, field)

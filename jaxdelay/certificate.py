@@ -169,7 +169,10 @@ def _scalar(data, key, source, positive):
     v = data.get(key)
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise InputError(f"{key} must be a number, got {v!r}", source, key)
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:
+        raise InputError(f"{key} is too large for a float", source, key) from None
     if not math.isfinite(v):
         raise InputError(f"{key} must be finite, got {v}", source, key)
     if positive and v <= 0:
@@ -188,7 +191,10 @@ def _matrix(v, source, field, allow_empty=False) -> np.ndarray:
         for x in r:
             if isinstance(x, bool) or not isinstance(x, (int, float)):
                 raise InputError(f"non-numeric entry {x!r}", source, field)
-    M = np.array(v, dtype=float)
+    try:
+        M = np.array(v, dtype=float)
+    except OverflowError:
+        raise InputError("an entry is too large for a float", source, field) from None
     if not np.all(np.isfinite(M)):
         raise InputError("contains NaN or Inf", source, field)
     return M

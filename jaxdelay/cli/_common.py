@@ -124,6 +124,8 @@ def check_writable(path: str | None, field: str = "--out") -> Path | None:
         raise InputError("is a folder; give a file name", str(p), field)
     if not parent.exists():
         raise InputError(f"folder {str(parent)!r} does not exist", str(p), field)
+    if not parent.is_dir():
+        raise InputError(f"{str(parent)!r} is a file, not a folder; give a path inside an existing folder", str(p), field)
     import os
     if not os.access(parent, os.W_OK):
         raise InputError(f"folder {str(parent)!r} is not writable", str(p), field)

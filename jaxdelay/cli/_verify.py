@@ -22,10 +22,14 @@ def command(system, cert, interior, as_json):
     """
     from .._system import load_system
     from ..certificate import load_certificate
+    from ..errors import InputError
     from ..verify import verify
 
     sys_ = load_system(system)
     c = load_certificate(cert)
+    _check_plant(sys_, c, system, cert)
+    if interior < 0:
+        raise InputError(f"must be >= 0, got {interior}", field="--interior")
     rep = verify(sys_, c, interior_samples=interior)
     if as_json:
         emit_json({"certified": rep.certified, "reasons": rep.reasons, "condition": c.condition, "h_max": c.h_max,
@@ -42,3 +46,20 @@ def command(system, cert, interior, as_json):
         if rep.margins:
             click.echo("  relative margins: " + ", ".join(f"{k} {v:.3g}" for k, v in rep.margins.items()))
     return 0 if rep.certified else 1
+
+
+def _check_plant(sys_, c, system, cert):
+    """A certificate whose shapes do not fit the plant is a usage error (exit 2), not a failed proof."""
+    from ..errors import InputError
+
+    plant = c.plant(sys_)
+    F = c.gain()
+    hint = f"is this a certificate for another system than {system}?"
+    what = "F̄ = [[Dc, Cc], [Bc, Ac]]" if c.is_dof else "F"
+    if F.shape != (plant.m, plant.p):
+        raise InputError(f"{what} is {F.shape[0]}×{F.shape[1]} but {system} needs {plant.m}×{plant.p}; {hint}", cert, "controller")
+    for k in ("P", "Q", "R", "S"):
+        M = getattr(c, k)
+        if M is not None and M.shape != (plant.n, plant.n):
+            order = f"order {plant.n}" + (f" (n = {sys_.n} plus nc = {c.nc})" if c.is_dof else "")
+            raise InputError(f"{k} is {M.shape[0]}×{M.shape[1]} but the plant has {order}; {hint}", cert, k)

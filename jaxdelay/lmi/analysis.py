@@ -58,6 +58,7 @@ class AnalysisResult:
     certificate: Certificate | None
     verification: VerificationReport | None
     reasons: list[str]
+    notes: list[str] = dataclasses.field(default_factory=list)
 
     def to_dict(self) -> dict:
         out = {k: getattr(self, k) for k in ("certified", "gamma", "gamma_solver", "h_max", "d", "condition",
@@ -65,7 +66,7 @@ class AnalysisResult:
         out["attempts"] = [dataclasses.asdict(a) for a in self.attempts]
         out["margins"] = self.verification.margins if self.verification else None
         out["marginal"] = self.verification.marginal if self.verification else None
-        out["notes"] = self.verification.notes if self.verification else []
+        out["notes"] = list(self.notes) + (self.verification.notes if self.verification else [])
         return out
 
 
@@ -206,6 +207,12 @@ def analyze(system: System, controller, h_max: float, d: float | None = None, ga
     if gamma is not None and not (math.isfinite(gamma) and gamma > 0):
         raise InputError(f"gamma must be a finite number > 0, got {gamma}", field="gamma")
     d = check_rate(d, True)
+    notes = []
+    if d is not None and d >= 1:
+        # −(1 − d)Q ⪰ 0 in the (2,2) block: Q only adds to the (1,1) block, so Theorem 1 with d ≥ 1
+        # holds only if Corollary 1 does (take Q = 0); use Corollary 1, which covers any delay rate.
+        notes.append(f"d = {d:g} >= 1: the Q term of Theorem 1 cannot help, so Corollary 1 (any delay rate) is used")
+        d = None
     plant, F, ctrl = resolve_controller(system, controller)
     dof = ctrl["kind"] == "dof"
     rate = d is not None
@@ -227,7 +234,7 @@ def analyze(system: System, controller, h_max: float, d: float | None = None, ga
         if cert is None and status not in _solvers.SOLUTION_PRESENT:
             reasons = [f"solver status {status}"] + reasons
     return AnalysisResult(cert is not None, None if cert is None else cert.gamma, g_solver, float(h_max), d, cond, status, solver,
-                          solve_time, time.perf_counter() - t0, attempts, cert, report, reasons)
+                          solve_time, time.perf_counter() - t0, attempts, cert, report, reasons, notes)
 
 
 def min_gamma(system, controller, h_max, d=None, **kw) -> AnalysisResult:
