@@ -40,11 +40,11 @@ def _is_per_step(M, steps, w_ndim):
 def _read(buf, k, tau_steps, x_k, x_next, L):
     """x at time τ = tau_steps·dt: 0 before t = 0, interpolated in the ring buffer, or between
     x_k and x_next (the predictor) beyond t_k."""
-    tau = jnp.maximum(tau_steps, 0.0)
-    j0 = jnp.floor(tau)
-    frac = tau - j0
+    kf = k.astype(tau_steps.dtype)
+    tau = jnp.clip(tau_steps, jnp.maximum(kf - (L - 2), 0.0), kf + 1.0)
+    j0 = jnp.minimum(jnp.floor(tau), kf)
+    frac = tau - j0                      # in [0, 1]; 1 only at τ = t_{k+1}
     j0 = j0.astype(jnp.int32)
-    j0 = jnp.clip(j0, k - (L - 2), k)
     x0 = jnp.where(j0 == k, x_k, buf[j0 % L])
     x1 = jnp.where(j0 + 1 > k, x_next, buf[(j0 + 1) % L])
     x1 = jnp.where(j0 == k, x_next, x1)
