@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 
 STATUS_STYLE = {  # Okabe–Ito colours: distinguishable in colour-blind vision and in greyscale
-    "certified": ("#009E73", "certified (verified LMI certificate)"),
-    "not_certified": ("#F0E442", "not certified (LMI gap: nothing proves impossibility)"),
-    "infeasible": ("#8C8C8C", "infeasible (a necessary condition fails)"),
+    "certified": ("#009E73", "certified (verified certificate)"),
+    "not_certified": ("#F0E442", "not certified (LMI gap)"),
+    "infeasible": ("#8C8C8C", "infeasible (proven)"),
     "error": ("#CC79A7", "error"),
     "": ("#FFFFFF", "not run yet"),
 }
@@ -68,7 +68,8 @@ def status_heatmap(result, *, d_index=None, ax=None):
     if ax is None:
         ncol = min(len(idx), 3)
         nrow = int(np.ceil(len(idx) / ncol))
-        fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 4.2 * nrow + 0.9), squeeze=False, constrained_layout=True)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(max(6.4, 4.6 * ncol), 3.9 * nrow + 1.1), squeeze=False,
+                                 constrained_layout=True)
         axes = axes.ravel()
     else:
         fig, axes = ax.figure, np.array([ax])
@@ -83,20 +84,20 @@ def status_heatmap(result, *, d_index=None, ax=None):
         lb = result.lower_bound[i_d]
         m = np.isfinite(gs)
         if m.any():
-            a.plot(result.h_max[m], gs[m], "o-", color="black", lw=1.6, ms=3.5, label="γ*(h_max): smallest certified γ")
+            a.plot(result.h_max[m], gs[m], "o-", color="black", lw=1.6, ms=3.5, label="γ*: smallest certified γ")
         lbm = np.isfinite(lb) & (lb > 0)
         if lbm.any():
             a.plot(result.h_max[lbm], lb[lbm], "--", color="#D55E00", lw=1.6,
-                   label=("lower bound: constant-delay H∞ norm" if result.kind == "fixed gain"
-                          else "lower bound for every controller (feedthrough)"))
+                   label=("lower bound: H∞ norm, constant delays" if result.kind == "fixed gain"
+                          else "lower bound, any controller"))
         gh = result.gamma_hinf[i_d]
         if np.isfinite(gh).any():
             a.plot(result.h_max[np.isfinite(gh)], gh[np.isfinite(gh)], ":", color="#0072B2", lw=1.6,
-                   label="designed loop's constant-delay H∞ norm")
+                   label="designed loop: H∞ norm, constant delays")
         unst = np.isinf(lb)
         if unst.any():
             a.plot(result.h_max[unst], np.full(unst.sum(), ye[-1]), "v", color="#D55E00", ms=5, clip_on=False,
-                   label="unstable at some constant delay ≤ h_max")
+                   label="unstable at a constant delay ≤ h_max")
         a.set_xlim(xe[0], xe[-1])
         a.set_ylim(ye[0], ye[-1])
         if logy:
@@ -110,7 +111,8 @@ def status_heatmap(result, *, d_index=None, ax=None):
     present = [s for s in order if (result.status == s).any()]
     handles = [Patch(facecolor=STATUS_STYLE[s][0], edgecolor="0.6", label=STATUS_STYLE[s][1]) for s in order[1:] + [""] if s in present]
     h2, l2 = axes[0].get_legend_handles_labels()
-    fig.legend(handles + h2, [h.get_label() for h in handles] + l2, loc="outside lower center", ncol=2, fontsize=8, frameon=False)
+    fig.legend(handles + h2, [h.get_label() for h in handles] + l2, loc="outside lower center", ncol=3, fontsize=7.5,
+               frameon=False)
     return fig
 
 

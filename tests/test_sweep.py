@@ -144,7 +144,7 @@ def test_fixed_gain_statuses_are_honest(reference):
 
 
 def test_unstable_gain_is_infeasible_everywhere(tmp_path):
-    spec = write_spec(tmp_path, gain="[[151.5769, -36.6976]]", grid_h="[0.2, 0.6]", grid_g="[2.0, 50.0]")
+    spec = write_spec(tmp_path, gain="[[151.5769, -36.6976]]", grid_g="[2.0, 50.0]")
     summary = run_sweep(load_spec(spec), tmp_path / "o", workers=1, progress=False, plot=False)
     rows = read_csv(tmp_path / "o" / "points.csv")
     assert {r["status"] for r in rows} == {"infeasible"}
@@ -173,7 +173,7 @@ def test_kill_9_loses_nothing(reference, tmp_path):
     point exactly once, keeps what was written, and matches the uninterrupted run."""
     spec, ref_out, _ = reference
     out = tmp_path / "k"
-    env = dict(os.environ, JAXDELAY_SWEEP_TEST_DELAY="0.6")
+    env = dict(os.environ, JAXDELAY_SWEEP_TEST_DELAY="0.4")
     cmd = [sys.executable, "-m", "jaxdelay", "sweep", str(spec), "--out", str(out), "--workers", "2", "--no-progress", "--no-plot"]
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     db = out / "results.sqlite"
@@ -189,6 +189,8 @@ def test_kill_9_loses_nothing(reference, tmp_path):
                 break
         time.sleep(0.05)
     assert p.poll() is None, "sweep finished before it could be killed: " + p.stderr.read().decode()
+    workers = [int(x) for x in subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()]
+    assert workers, "no worker processes seen"
     os.kill(p.pid, signal.SIGKILL)
     p.wait(10)
     con = sqlite3.connect(db)
@@ -197,7 +199,11 @@ def test_kill_9_loses_nothing(reference, tmp_path):
     total = len(H_GRID) * len(G_GRID)
     assert 0 < len(kept) < total
     # worker processes notice their coordinator is gone and exit
-    time.sleep(1.5)
+    t_end = time.time() + 10
+    while time.time() < t_end and any(Path(f"/proc/{w}").exists() and "zombie" not in _state(w) for w in workers):
+        time.sleep(0.1)
+    assert not [w for w in workers if Path(f"/proc/{w}").exists() and "zombie" not in _state(w)], "orphaned workers"
+    cmd[cmd.index("--workers") + 1] = "1"
     r = subprocess.run(cmd, env=dict(os.environ), capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     con = sqlite3.connect(db)
@@ -207,6 +213,13 @@ def test_kill_9_loses_nothing(reference, tmp_path):
     ref = {r["h_max"] + "/" + r["gamma"]: r["status"] for r in read_csv(ref_out / "points.csv")}
     got = {r["h_max"] + "/" + r["gamma"]: r["status"] for r in read_csv(out / "points.csv")}
     assert got == ref
+
+
+def _state(pid) -> str:
+    try:
+        return Path(f"/proc/{pid}/status").read_text().lower()
+    except OSError:
+        return "zombie"
 
 
 def test_plot_command_redraws(reference, tmp_path):
@@ -234,8 +247,9 @@ def test_dask_local_cluster_matches_local_run(reference, tmp_path):
             assert float(a["gamma_star"]) == pytest.approx(float(b["gamma_star"]), rel=1e-6)
 
 
-def test_bad_scheduler_address_is_exit_2(reference, tmp_path):
+def test_bad_scheduler_address_is_exit_2(reference, tmp_path, monkeypatch):
     pytest.importorskip("distributed")
+    monkeypatch.setenv("JAXDELAY_DASK_TIMEOUT", "1s")
     spec, _, _ = reference
     code, _, err = cli("sweep", str(spec), "--out", str(tmp_path / "x"), "--scheduler", "tcp://127.0.0.1:1", "--no-progress")
     assert code == 2 and "--scheduler" in err, err

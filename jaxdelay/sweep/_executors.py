@@ -71,7 +71,7 @@ class DaskExecutor:
         except ImportError:
             raise InputError("Dask distributed is not installed; pip install 'jaxdelay[dask]'", field="--scheduler") from None
         try:
-            self.client = Client(address, timeout="10s")
+            self.client = Client(address, timeout=os.environ.get("JAXDELAY_DASK_TIMEOUT", "10s"))
         except (OSError, TimeoutError) as e:
             raise InputError(f"cannot connect to the Dask scheduler at {address!r} ({e.__class__.__name__}: {e})",
                              field="--scheduler") from None

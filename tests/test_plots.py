@@ -1,0 +1,80 @@
+"""Plots take a SweepResult and return a figure; they draw what the result holds."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from jaxdelay.plots import gamma_star_heatmap, save_figures, status_heatmap
+from jaxdelay.sweep import SweepResult
+
+
+def synthetic(rate_bound: bool):
+    h = np.array([0.1, 0.2, 0.3, 0.4])
+    g = np.array([1.0, 2.0, 3.0])
+    d = np.array([0.0, 0.5, 0.9]) if rate_bound else np.array([np.nan])
+    D, H, G = len(d), len(h), len(g)
+    gs = 1.5 + h[None, :] + 0.5 * np.arange(D)[:, None] * h[None, :]
+    gs[:, -1] = np.nan                                   # no certificate at the last h_max
+    lb = np.full((D, H), 1.2)
+    lb[:, -1] = np.inf                                   # unstable there
+    status = np.empty((D, H, G), dtype=object)
+    for i in range(D):
+        for j in range(H):
+            for k in range(G):
+                status[i, j, k] = ("infeasible" if g[k] < lb[i, j] else
+                                   "certified" if g[k] >= gs[i, j] else "not_certified")
+    status[0, 0, 2] = "error"
+    spec = {"name": "t", "condition": "theorem1" if rate_bound else "corollary1", "kind": "synthesis",
+            "system_name": "paper:1", "controller": "sof"}
+    return SweepResult(h, d, g, status, gs, lb, gs - 0.2, np.ones((D, H), int), spec)
+
+
+@pytest.mark.parametrize("rate", [False, True])
+def test_status_heatmap_panels_labels_and_curves(rate):
+    r = synthetic(rate)
+    fig = status_heatmap(r)
+    axes = [a for a in fig.axes if a.get_visible()]
+    assert len(axes) == len(r.d)
+    a = axes[0]
+    assert "h_{\\max}" in a.get_xlabel() and "(s)" in a.get_xlabel() and "γ" in a.get_ylabel()
+    assert ("Theorem 1" if rate else "Corollary 1") in a.get_title()
+    # the frontier is drawn through the finite γ* values of the first d
+    lines = {l.get_label(): l for l in a.get_lines()}
+    fr = lines["γ*: smallest certified γ"]
+    assert np.allclose(fr.get_xdata(), r.h_max[:3]) and np.allclose(fr.get_ydata(), r.gamma_star[0, :3])
+    assert any("lower bound" in k for k in lines)
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any(t.startswith("error") for t in labels) and any(t.startswith("infeasible") for t in labels)
+
+
+def test_status_colours_match_cells():
+    r = synthetic(False)
+    fig = status_heatmap(r)
+    mesh = fig.axes[0].collections[0]
+    codes = np.asarray(mesh.get_array()).reshape(len(r.gamma), len(r.h_max))
+    order = ["", "certified", "not_certified", "infeasible", "error"]
+    assert [[order[int(c)] for c in row] for row in codes] == r.status[0].T.tolist()
+
+
+def test_gamma_star_heatmap_and_files(tmp_path):
+    r = synthetic(True)
+    fig = gamma_star_heatmap(r)
+    a = fig.axes[0]
+    assert "d" in a.get_ylabel() and "h_{\\max}" in a.get_xlabel()
+    Z = np.ma.masked_invalid(r.gamma_star)
+    assert np.ma.allequal(np.ma.masked_invalid(a.collections[0].get_array()).reshape(Z.shape), Z)
+    paths = save_figures(r, tmp_path)
+    names = sorted(p.name for p in paths)
+    assert names == ["gamma_star.png", "gamma_star.svg", "heatmap.png", "heatmap.svg"]
+    assert all(p.stat().st_size > 1000 for p in paths)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temporary files left
+    # a Corollary 1 sweep has no d axis, hence no γ*(h_max, d) map
+    (tmp_path / "c").mkdir()
+    assert sorted(p.name for p in save_figures(synthetic(False), tmp_path / "c")) == ["heatmap.png", "heatmap.svg"]
+
+
+def test_import_jaxdelay_does_not_load_matplotlib():
+    import subprocess, sys
+    code = "import jaxdelay, jaxdelay.sweep, sys; print('matplotlib' in sys.modules, 'cvxpy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out[0] == "False"
