@@ -260,7 +260,7 @@ def spec_from_dict(data: dict, source: str = "<spec>", base: Path | None = None)
         raise InputError("nc is only used with controller = \"dof\"", source, "nc")
 
     condition = data.get("condition", "corollary1")
-    if condition not in CONDITIONS:
+    if not isinstance(condition, str) or condition not in CONDITIONS:
         raise InputError(f"must be \"corollary1\" or \"theorem1\" (or theorem2/corollary2 for DOF), got {condition!r}", source, "condition")
     if condition.endswith("2") and controller != "dof":
         raise InputError(f"{condition} is the DOF condition; use controller = \"dof\" or condition = \"{condition[:-1]}1\"", source, "condition")
