@@ -76,4 +76,8 @@ def solve(problem: cp.Problem, chain: list[str] | None = None, *, accept_inaccur
         for v, val in snapshot[1].items():
             v.value = val
         return snapshot[0], attempts
+    # Nothing usable: leave no point behind. A cached problem would otherwise still hold the
+    # variable values of an earlier, unrelated solve, and callers would verify those.
+    for v in problem.variables():
+        v.value = None
     return attempts[-1].status if attempts else "no_solver", attempts
