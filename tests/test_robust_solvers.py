@@ -1,0 +1,269 @@
+"""Solvers that fail or lie: every fault is caught, reported, and never called certified.
+
+Faults are injected by monkeypatching ``cvxpy.Problem.solve`` (what :func:`jaxdelay.lmi._solvers.solve`
+calls for every solver of the chain): a raised ``SolverError``, inaccurate statuses, NaN in the
+returned matrices, and "optimal" points that do not satisfy the LMI or understate γ. The
+independent check is :func:`jaxdelay.verify.verify` (exact arithmetic) on whatever comes back.
+"""
+import json
+
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from jaxdelay import load_system
+from jaxdelay.cli import main
+from jaxdelay.lmi import analysis
+from jaxdelay.lmi.analysis import analyze
+from jaxdelay.verify import verify
+
+REAL_SOLVE = cp.Problem.solve
+F3 = np.array([[-0.3704, -1.2470]])
+H = 0.5
+
+
+@pytest.fixture(scope="module")
+def ex3():
+    s = load_system("paper:3")
+    honest = analyze(s, F3, H)
+    assert honest.certified
+    return s, honest.gamma
+
+
+@pytest.fixture(autouse=True)
+def fresh_cache():
+    """Each test starts from compiled problems holding no point (a warm cache is tested on purpose)."""
+    analysis._CACHE.clear()
+    yield
+    analysis._CACHE.clear()
+
+
+def inject(monkeypatch, fault, solvers=None):
+    """Patch Problem.solve: ``fault(problem, solver_name, real)`` runs instead, for solvers in ``solvers``
+    (None: all). ``real()`` runs the genuine solve."""
+    calls = []
+
+    def fake(self, *a, **kw):
+        name = kw.get("solver")
+        calls.append(name)
+        real = lambda: REAL_SOLVE(self, *a, **kw)
+        if solvers is not None and name not in solvers:
+            return real()
+        return fault(self, name, real)
+
+    monkeypatch.setattr(cp.Problem, "solve", fake)
+    return calls
+
+
+def var(problem, name):
+    return next(v for v in problem.variables() if v.name() == name)
+
+
+def raise_error(problem, name, real):
+    raise cp.error.SolverError(f"injected failure of {name}")
+
+
+def status(st):
+    def f(problem, name, real):
+        out = real()
+        problem._status = st
+        return out
+    return f
+
+
+def nan_in(key):
+    def f(problem, name, real):
+        out = real()
+        v = var(problem, key)
+        M = np.array(v.value, float)
+        M[0, 0] = np.nan
+        v.save_value(M)
+        return out
+    return f
+
+
+def shrink_gamma(problem, name, real):
+    """Claims half the true optimum: the reported point does not satisfy Ω < 0."""
+    out = real()
+    g = var(problem, "gamma2")
+    g.save_value(np.array(g.value) * 0.25)
+    return out
+
+
+def shrink_P(problem, name, real):
+    """P, R, S stay positive definite, but P ← 10⁻³ P breaks Ω < 0 (the C'C and −I blocks do not scale)."""
+    out = real()
+    for k in ("P",):
+        v = var(problem, k)
+        v.save_value(np.array(v.value) * 1e-3)
+    return out
+
+
+def indefinite_S(problem, name, real):
+    out = real()
+    v = var(problem, "S")
+    v.save_value(-np.array(v.value))
+    return out
+
+
+def certified_honestly(s, r, gamma_honest):
+    """Whatever is called certified must verify, and at a γ no below the honest optimum."""
+    if not r.certified:
+        return False
+    assert r.certificate is not None and verify(s, r.certificate).certified
+    assert r.gamma >= gamma_honest * (1 - 1e-5)
+    return True
+
+
+def test_solver_error_falls_back_to_next_solver(monkeypatch, ex3):
+    s, g = ex3
+    inject(monkeypatch, raise_error, solvers={"CLARABEL"})
+    r = analyze(s, F3, H)
+    assert r.attempts[0].solver == "CLARABEL" and r.attempts[0].status == "solver_error"
+    assert "injected failure" in r.attempts[0].error
+    assert any(a.solver == "SCS" and a.status in ("optimal", "optimal_inaccurate") for a in r.attempts)
+    assert certified_honestly(s, r, g)  # SCS (eps 1e-9) delivers a point the exact verifier accepts
+
+
+def test_every_solver_raises(monkeypatch, ex3):
+    s, g = ex3
+    inject(monkeypatch, raise_error)
+    r = analyze(s, F3, H)
+    assert not r.certified and r.certificate is None and r.gamma is None
+    assert r.status == "solver_error" and any("solver_error" in x for x in r.reasons)
+    assert {a.solver for a in r.attempts} >= {"CLARABEL", "SCS"}
+
+
+def test_every_solver_raises_after_a_good_solve(monkeypatch, ex3):
+    """Regression: the cached problem kept the previous point and analyze called it certified."""
+    s, g = ex3
+    assert analyze(s, F3, H).certified
+    inject(monkeypatch, raise_error)
+    r = analyze(s, F3, 0.4)
+    assert not r.certified and r.certificate is None and "the solver returned no point" in r.reasons
+
+
+@pytest.mark.parametrize("st", [cp.OPTIMAL_INACCURATE, "user_limit"])
+def test_inaccurate_status_is_checked_and_said(monkeypatch, ex3, st):
+    s, g = ex3
+    inject(monkeypatch, status(st))
+    r = analyze(s, F3, H)
+    assert all(a.status == st for a in r.attempts) and len({a.solver for a in r.attempts}) >= 2  # the chain went on
+    if certified_honestly(s, r, g):
+        assert any(st in n and "verified regardless" in n for n in r.to_dict()["notes"])
+    else:
+        assert any(st in x for x in r.reasons)
+
+
+def test_inaccurate_status_with_a_bad_point(monkeypatch, ex3):
+    s, g = ex3
+
+    def f(problem, name, real):
+        out = shrink_gamma(problem, name, real)
+        problem._status = cp.OPTIMAL_INACCURATE
+        return out
+
+    inject(monkeypatch, f)
+    r = analyze(s, F3, H)
+    assert not r.certified and any(cp.OPTIMAL_INACCURATE in x for x in r.reasons)
+
+
+@pytest.mark.parametrize("key", ["P", "R", "S", "gamma2"])
+def test_nan_in_returned_matrices(monkeypatch, ex3, key):
+    s, g = ex3
+    if key == "gamma2":
+        def f(problem, name, real):
+            out = real()
+            var(problem, "gamma2").save_value(np.array(np.nan))
+            return out
+    else:
+        f = nan_in(key)
+    inject(monkeypatch, f)
+    r = analyze(s, F3, H)
+    assert not r.certified and r.certificate is None
+    assert any("NaN" in x for x in r.reasons), r.reasons
+
+
+@pytest.mark.parametrize("fault", [shrink_gamma, shrink_P, indefinite_S], ids=["gamma/2", "P*1e-3", "S<0"])
+def test_optimal_status_with_a_point_that_violates_the_lmi(monkeypatch, ex3, fault):
+    s, g = ex3
+    inject(monkeypatch, fault)
+    r = analyze(s, F3, H)
+    assert not r.certified and r.certificate is None and r.reasons
+    # the solver's claim is reported as an unverified estimate, never as the answer
+    if fault is shrink_gamma:
+        assert r.gamma_solver is not None and r.gamma_solver < g
+
+
+@pytest.mark.xfail(strict=True, reason="analyze does not retry with the next solver of the chain when a solver says "
+                   "'optimal' but its point fails verification (it re-solves with the same solver in balanced coordinates)")
+def test_lying_first_solver_falls_back_to_the_next(monkeypatch, ex3):
+    s, g = ex3
+    inject(monkeypatch, shrink_gamma, solvers={"CLARABEL"})
+    r = analyze(s, F3, H)
+    assert certified_honestly(s, r, g)
+
+
+def test_lie_at_requested_gamma_is_not_certified(monkeypatch, ex3):
+    """Feasibility at a γ below the true optimum: a solver claiming success there is caught."""
+    s, g = ex3
+    inject(monkeypatch, shrink_gamma)
+    r = analyze(s, F3, H, gamma=g * 0.9)
+    assert not r.certified
+
+
+def test_false_infeasible_is_not_a_proof_of_anything(monkeypatch, ex3):
+    s, g = ex3
+    inject(monkeypatch, status(cp.INFEASIBLE))
+    r = analyze(s, F3, H)
+    assert not r.certified and any("infeasible" in x.lower() for x in r.reasons)
+
+
+def test_cli_every_solver_raises_exit_1_no_file(monkeypatch, capsys, tmp_path):
+    inject(monkeypatch, raise_error)
+    out_file = tmp_path / "c.json"
+    with pytest.raises(SystemExit) as e:
+        main(["analyze", "paper:3", "--gain", "[[-0.3704, -1.2470]]", "--hmax", "0.5", "--out", str(out_file), "--json"])
+    out, err = capsys.readouterr()
+    data = json.loads(out)
+    assert e.value.code == 1 and data["certified"] is False and data["gamma"] is None
+    assert any("solver_error" in x for x in data["reasons"]) and "Traceback" not in err
+    assert not out_file.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_cli_unexpected_solver_exception_is_one_line(monkeypatch, capsys):
+    def boom(problem, name, real):
+        raise RuntimeError("segfault-like failure inside the solver")
+
+    inject(monkeypatch, boom)
+    with pytest.raises(SystemExit) as e:
+        main(["analyze", "paper:3", "--gain", "[[-0.3704, -1.2470]]", "--hmax", "0.5"])
+    out, err = capsys.readouterr()
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert e.value.code == 3 and len(lines) == 1 and "internal error" in lines[0] and "Traceback" not in err
+
+
+# ---------------------------------------------------------------------------------------------
+# synthesis under the same faults (helper "synthesis"; skipped until design lands)
+
+FAULTS = {"error": raise_error, "inaccurate": status(cp.OPTIMAL_INACCURATE), "nan": nan_in("P"),
+          "gamma/2": shrink_gamma, "S<0": indefinite_S}
+
+
+@pytest.mark.parametrize("name", list(FAULTS))
+def test_design_under_faults_never_certifies_a_lie(monkeypatch, name):
+    synth = pytest.importorskip("jaxdelay.synthesis")
+    design = getattr(synth, "design", None)
+    if design is None:
+        pytest.skip("jaxdelay.synthesis.design not in this checkout yet")
+    s = load_system("paper:3")
+    inject(monkeypatch, FAULTS[name])
+    try:
+        res = design(s, 0.3, gamma=5.0)
+    except Exception as e:  # a failure may be reported by raising, but only as the package's error types
+        from jaxdelay.errors import InputError, SolverFailure
+        assert isinstance(e, (SolverFailure,)), repr(e)
+        return
+    if res.certified:
+        monkeypatch.setattr(cp.Problem, "solve", REAL_SOLVE)
+        assert verify(s, res.certificate).certified and res.gamma <= 5.0 * (1 + 1e-9)
