@@ -43,7 +43,7 @@ def generator_matrix(A, Ah, h, N: int = DEFAULT_NODES):
     lower = (2.0 / h)[..., None, None] * lower
     zeros = jnp.zeros(A.shape[:-1] + (n * (N - 1),), A.dtype)
     top = jnp.concatenate([A, zeros, Ah], axis=-1)                   # (..., n, n(N+1))
-    return jnp.concatenate([top, jnp.broadcast_to(lower, A.shape[:-2] + lower.shape)], axis=-2)
+    return jnp.concatenate([top, jnp.broadcast_to(lower, A.shape[:-2] + lower.shape[-2:])], axis=-2)
 
 
 def _newton_step(A, Ah, h, s):
