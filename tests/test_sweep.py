@@ -70,6 +70,7 @@ def read_csv(path):
     ({"grid_extra": "d = [0.0, 0.5]\n"}, "grid.d"),          # d axis with corollary1
     ({"condition": '"theorem1"'}, "grid.d"),                 # theorem1 without d
     ({"extra": "bogus = 1\n"}, "bogus"),
+    ({"extra": 'solvers = ["FOO"]\n'}, "solvers"),
     ({"system": '"missing.toml"'}, "system"),
     ({"controller": '"dof"', "gain": ""}, "nc"),
 ])

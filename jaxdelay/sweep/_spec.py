@@ -18,7 +18,8 @@ import numpy as np
 from .._system import System, load_system, augment, gain_shape_error
 from ..errors import InputError
 
-TOP_KEYS = ("name", "description", "system", "controller", "nc", "condition", "gain", "grid", "design", "screen")
+TOP_KEYS = ("name", "description", "system", "controller", "nc", "condition", "gain", "grid", "design", "screen", "solvers")
+SOLVERS = ("CLARABEL", "SCS", "MOSEK")
 GRID_KEYS = ("h_max", "gamma", "d")
 CONDITIONS = {"corollary1": False, "theorem1": True, "corollary2": False, "theorem2": True}
 SCREEN_KEYS = ("n_delays", "n_samples")
@@ -46,6 +47,7 @@ class SweepSpec:
     d: tuple[float | None, ...]
     design: dict
     screen: dict
+    solvers: tuple[str, ...] | None = None   # SDP solver chain of fixed-gain analyses (None: the library's default)
 
     @property
     def fixed_gain(self) -> bool:
@@ -81,7 +83,7 @@ class SweepSpec:
             "system": {k: mat(getattr(self.system, k)) for k in ("A", "Ah", "Bw", "Bu", "Cz", "Du", "Dzw", "Cy", "Dyw")},
             "controller": self.controller, "nc": self.nc, "condition": self.condition, "gain": gain,
             "grid": {"h_max": list(self.h_max), "gamma": list(self.gamma), "d": list(self.d)},
-            "design": self.design, "screen": self.screen,
+            "design": self.design, "screen": self.screen, **({"solvers": list(self.solvers)} if self.solvers else {}),
         }
 
     def digest(self) -> str:
@@ -310,5 +312,13 @@ def spec_from_dict(data: dict, source: str = "<spec>", base: Path | None = None)
             raise InputError(f"unknown screening option; expected {', '.join(SCREEN_KEYS)}", source, f"screen.{k}")
         if isinstance(v, bool) or not isinstance(v, int) or v < (2 if k == "n_delays" else 0):
             raise InputError(f"must be an integer >= {2 if k == 'n_delays' else 0}, got {v!r}", source, f"screen.{k}")
+    solvers = data.get("solvers")
+    if solvers is not None:
+        if (not isinstance(solvers, list) or not solvers
+                or not all(isinstance(x, str) and x.upper() in SOLVERS for x in solvers)):
+            raise InputError(f"must be a non-empty list of solver names from {', '.join(SOLVERS)}, tried in order", source, "solvers")
+        if gain is None:
+            raise InputError("solvers applies to fixed-gain sweeps; for synthesis put solver options in [design]", source, "solvers")
+        solvers = tuple(x.upper() for x in solvers)
     return SweepSpec(source, name, description, sysref, system, controller, None if nc is None else int(nc), rate, gain,
-                     h_max, gamma, d, dict(design), dict(screen))
+                     h_max, gamma, d, dict(design), dict(screen), solvers)

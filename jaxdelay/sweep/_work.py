@@ -49,7 +49,7 @@ def _statuses(system, cert, gammas, gamma_star, why_below: str):
     return out
 
 
-def fixed_gain_column(system, controller, h_max: float, d, gammas) -> dict:
+def fixed_gain_column(system, controller, h_max: float, d, gammas, chain=None) -> dict:
     """Smallest certified γ of a fixed controller at (h_max, d): one SDP decides every γ of the
     column, because feasibility is monotone in γ."""
     t0 = time.perf_counter()
@@ -57,7 +57,7 @@ def fixed_gain_column(system, controller, h_max: float, d, gammas) -> dict:
         _prepare()
         from ..lmi.analysis import analyze
 
-        r = analyze(system, controller, float(h_max), d)
+        r = analyze(system, controller, float(h_max), d, chain=list(chain) if chain else None)
         gs = r.gamma if r.certified else None
         why = (f"the LMI's minimum γ for this gain is {gs:.6g}" if r.certified
                else "the LMI is not feasible for this gain: " + "; ".join(r.reasons))
