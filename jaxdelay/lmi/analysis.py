@@ -138,7 +138,68 @@ class AnalysisProblem:
                 "gamma2": None if self.gamma2.value is None else float(self.gamma2.value)}
 
 
+# ---------------------------------------------------------------------------------------------
+# Conditioning. A change of state coordinates x = T x̃ maps the plant to (T⁻¹AT, T⁻¹A_hT, T⁻¹B, CT)
+# and every certificate to P̃ = T'PT (same for Q, R, S) with F unchanged: the LMI of the new plant is
+# the congruence diag(T', T', T', I, T', I) Ω diag(T, T, T, I, T, I) of the old one, so both hold
+# together. With T = P₀^{-1/2} from a rough first solve, the new solve sees P̃ ≈ I; that is what
+# makes the high-gain loops of Example 1 (|F| ~ 10⁴, closed-loop modes from −0.1 to −6·10³)
+# solvable. Certificates are always mapped back and verified in the user's coordinates.
+
+
+def transform_system(system: System, T) -> System:
+    """The plant in coordinates x = T x̃ (T invertible, n × n)."""
+    T = np.asarray(T, float)
+    Ti = np.linalg.inv(T)
+    M = {k: np.asarray(getattr(system, k), float) for k in ("A", "Ah", "Bw", "Bu", "Cz", "Cy")}
+    return dataclasses.replace(system, A=Ti @ M["A"] @ T, Ah=Ti @ M["Ah"] @ T, Bw=Ti @ M["Bw"], Bu=Ti @ M["Bu"],
+                               Cz=M["Cz"] @ T, Cy=M["Cy"] @ T)
+
+
+def back_transform(vals: dict, T) -> dict:
+    """Certificate matrices of the transformed plant mapped back: P = T⁻ᵀ P̃ T⁻¹."""
+    Ti = np.linalg.inv(np.asarray(T, float))
+    out = dict(vals)
+    for k in "PQRS":
+        if vals.get(k) is not None:
+            M = Ti.T @ vals[k] @ Ti
+            out[k] = 0.5 * (M + M.T)
+    return out
+
+
+def balancing_transform(P, floor: float = 1e-12):
+    """T = P^{-1/2} (symmetric part, eigenvalues floored), so that P̃ = T'PT = I: the new problem sees its
+    Lyapunov matrix at the scale of the fixed blocks −I and −γ²I."""
+    if P is None or not np.all(np.isfinite(P)):
+        return None
+    P = 0.5 * (P + P.T)
+    w, V = np.linalg.eigh(P)
+    top = max(abs(w).max(), floor)
+    w = np.maximum(w, top * 1e-14 + floor)
+    return V @ np.diag(w ** -0.5) @ V.T
+
+
+def lyapunov_guess(plant: System, F):
+    """A rough P for the first balancing when the solver gave no point: the Lyapunov matrix of the
+    vertex-mean loop A_c + A_h (the h → 0 limit), or of A_c; None when neither is Hurwitz."""
+    import scipy.linalg as sla
+
+    from .._system import closed_loop
+    v = plant.at(np.full(plant.n_vertices, 1.0 / plant.n_vertices))
+    cl = closed_loop(v, np.asarray(F, float))
+    for Acl in (cl.A + cl.Ah, cl.A):
+        if np.all(np.isfinite(Acl)) and np.linalg.eigvals(Acl).real.max() < 0:
+            try:
+                P = sla.solve_continuous_lyapunov(Acl.T, -np.eye(Acl.shape[0]))
+            except (ValueError, np.linalg.LinAlgError):
+                continue
+            if np.all(np.isfinite(P)) and np.linalg.eigvalsh(0.5 * (P + P.T))[0] > 0:
+                return P
+    return None
+
+
 _CACHE: dict[Any, AnalysisProblem] = {}
+_CACHE_SIZE = 64  # balanced coordinates make new plants; keep the most recent
 
 
 def get_problem(plant: System, rate_bound: bool, eps: float = EPS) -> AnalysisProblem:
@@ -146,7 +207,11 @@ def get_problem(plant: System, rate_bound: bool, eps: float = EPS) -> AnalysisPr
     key = (tuple(np.asarray(getattr(plant, k)).tobytes() for k in ("A", "Ah", "Bw", "Bu", "Cz", "Du", "Dzw", "Cy", "Dyw")),
            tuple(np.asarray(plant.A).shape), plant.m, plant.p, plant.q, plant.r, rate_bound, eps)
     if key not in _CACHE:
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
         _CACHE[key] = AnalysisProblem(plant, rate_bound, eps)
+    else:
+        _CACHE[key] = _CACHE.pop(key)  # most recently used last
     return _CACHE[key]
 
 
@@ -218,23 +283,74 @@ def analyze(system: System, controller, h_max: float, d: float | None = None, ga
     rate = d is not None
     cond = condition_name(dof, rate)
     t0 = time.perf_counter()
-    prob = get_problem(plant, rate, eps)
-    status, attempts = prob.solve(F, h_max, d, chain)
-    vals = prob.values()
-    solve_time = sum(a.solve_time for a in attempts if math.isfinite(a.solve_time))
-    g_solver = None if vals["gamma2"] is None else math.sqrt(max(vals["gamma2"], 0.0))
-    solver = attempts[-1].solver if attempts else None
-    if status in _solvers.INFEASIBLE:
-        cert, report, reasons = None, None, [f"LMI infeasible for this gain ({status}, {solver})"]
-    else:
-        extra = {"solver": solver, "status": status, "solve_time": solve_time}
-        cert, report, reasons = certify_values(system, ctrl, vals, h_max, d, gamma, cond, extra)
-        if status in _solvers.INACCURATE and cert is not None:
-            report.notes.append(f"solver status was {status}; the certificate verified regardless")
-        if cert is None and status not in _solvers.SOLUTION_PRESENT:
-            reasons = [f"solver status {status}"] + reasons
+    out = solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, chain=chain, eps=eps)
+    cert, report, reasons, status, solver, attempts, g_solver, solve_time, more = out
+    notes += more
     return AnalysisResult(cert is not None, None if cert is None else cert.gamma, g_solver, float(h_max), d, cond, status, solver,
                           solve_time, time.perf_counter() - t0, attempts, cert, report, reasons, notes)
+
+
+def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=None, eps=EPS, T=None, rounds: int = 3,
+                     cond_limit: float = 1e4):
+    """min γ² (or feasibility at γ) for a fixed gain, re-solved in balanced coordinates when needed.
+
+    Round 1 solves in the given coordinates (``T``; None = the user's). When the point does not
+    verify, the solver reports an inaccurate status, or P̃ has condition number > ``cond_limit``,
+    the next round solves again in x = T x̃ with T = P^{-1/2} from the last point (see
+    :func:`transform_system`). The best verified certificate (smallest γ) wins.
+
+    Returns (cert, report, reasons, status, solver, attempts, γ_solver, solve_time, notes).
+    """
+    best = None  # (cert, report)
+    all_attempts, notes = [], []
+    last_reasons, status, solver, g_solver = ["no solve"], "no_solve", None, None
+    rate = d is not None
+    for k in range(max(1, rounds)):
+        pl = plant if T is None else transform_system(plant, T)
+        prob = get_problem(pl, rate, eps)
+        status, attempts = prob.solve(F, h_max, d, chain)
+        all_attempts += attempts
+        solver = attempts[-1].solver if attempts else None
+        vals = prob.values()
+        if status in _solvers.INFEASIBLE:
+            last_reasons = [f"LMI infeasible for this gain ({status}, {solver})"]
+            break
+        if T is not None:
+            vals = back_transform(vals, T)
+        gs = None if vals["gamma2"] is None else math.sqrt(max(vals["gamma2"], 0.0))
+        if gs is not None and (g_solver is None or gs < g_solver):
+            g_solver = gs
+        extra = {"solver": solver, "status": status, "coordinates": "balanced" if T is not None else "given"}
+        cert, report, reasons = certify_values(system, ctrl, vals, h_max, d, gamma, cond, extra)
+        if cert is not None:
+            if status in _solvers.INACCURATE:
+                report.notes.append(f"solver status was {status}; the certificate verified regardless")
+            if best is None or cert.gamma < best[0].gamma * (1 - 1e-9):
+                best = (cert, report)
+        else:
+            last_reasons = ([f"solver status {status}"] if status not in _solvers.SOLUTION_PRESENT else []) + reasons
+        P = vals.get("P")
+        Pt = None if P is None or T is None else T.T @ P @ T
+        well = Pt is not None and np.all(np.isfinite(Pt)) and np.linalg.cond(0.5 * (Pt + Pt.T)) < cond_limit
+        if cert is not None and status in _solvers.SOLUTION_PRESENT and (well or (T is None and _cond(P) < cond_limit)):
+            break
+        if P is None and k == 0:
+            P = lyapunov_guess(plant, F)
+        Tn = balancing_transform(P)
+        if Tn is None:
+            break
+        T = Tn
+    solve_time = sum(a.solve_time for a in all_attempts if math.isfinite(a.solve_time))
+    if best is not None:
+        return best[0], best[1], [], status, solver, all_attempts, g_solver, solve_time, notes
+    return None, None, last_reasons, status, solver, all_attempts, g_solver, solve_time, notes
+
+
+def _cond(P):
+    if P is None or not np.all(np.isfinite(P)):
+        return math.inf
+    w = np.linalg.eigvalsh(0.5 * (P + P.T))
+    return math.inf if w[0] <= 0 else float(w[-1] / w[0])
 
 
 def min_gamma(system, controller, h_max, d=None, **kw) -> AnalysisResult:

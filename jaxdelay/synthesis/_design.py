@@ -1,0 +1,380 @@
+"""design / design_max_h: every mode of the synthesis (Parlakci 2023, Theorems 1–2, Corollaries 1–2).
+
+The default method (see :mod:`._default`): a batched JAX screen of thousands of random gains picks
+starting points; a fixed-gain SDP (in balanced coordinates) gives each a verified starting
+certificate; the convex-overbounding descent lowers γ monotonically; the end point is verified
+exactly (:func:`jaxdelay.verify`) and, if it does not pass, re-certified by a fixed-gain SDP. A DOF
+design starts from the best SOF, embedded exactly (B_c = C_c = 0), so it is never worse.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .._system import System, augment, dof_to_Fbar, is_collapsed_to_sof
+from ..certificate import Certificate, condition_name, dof_controller, sof_controller
+from ..errors import InputError
+from ..lmi.analysis import certify_values, check_rate, solve_fixed_gain
+from ..verify import verify
+from ._default import descend
+from ._result import DesignResult
+from ._start import search_start
+
+DEFAULT_MAX_ITER = 60
+
+
+def _check(h_max, gamma, controller, nc, method, gain_bound, gain_bound_kind, decay):
+    if not (isinstance(h_max, (int, float)) and math.isfinite(h_max) and h_max > 0):
+        raise InputError(f"h_max must be a finite number > 0, got {h_max}", field="h_max")
+    if gamma is not None and not (isinstance(gamma, (int, float)) and math.isfinite(gamma) and gamma > 0):
+        raise InputError(f"gamma must be a finite number > 0, got {gamma}", field="gamma")
+    if controller not in ("sof", "dof"):
+        raise InputError(f"controller must be 'sof' or 'dof', got {controller!r}", field="controller")
+    if controller == "dof" and (nc is None or int(nc) != nc or nc < 1):
+        raise InputError(f"a DOF design needs an integer order nc >= 1, got {nc}", field="nc")
+    if method not in ("default", "paper"):
+        raise InputError(f"method must be 'default' or 'paper', got {method!r}", field="method")
+    if gain_bound is not None and not (math.isfinite(gain_bound) and gain_bound > 0):
+        raise InputError(f"gain_bound must be a finite number > 0, got {gain_bound}", field="gain_bound")
+    if gain_bound_kind not in ("spectral", "trace"):
+        raise InputError(f"gain_bound_kind must be 'spectral' (F'F < αI) or 'trace' (trace F'F < α), got {gain_bound_kind!r}",
+                         field="gain_bound_kind")
+    if decay is not None and not (math.isfinite(decay) and decay >= 0):
+        raise InputError(f"decay must be a finite number >= 0, got {decay}", field="decay")
+
+
+def _ctrl(system, F, dof):
+    return dof_controller(F, system.m, system.p) if dof else sof_controller(F)
+
+
+def _vals_of(cert: Certificate):
+    return {"P": cert.P, "Q": cert.Q, "R": cert.R, "S": cert.S, "gamma2": cert.gamma ** 2}
+
+
+def _within_bound(F, gain_bound, kind):
+    if gain_bound is None:
+        return True
+    F = np.asarray(F, float)
+    v = np.linalg.norm(F, 2) ** 2 if kind == "spectral" else float(np.sum(F * F))
+    return v < gain_bound
+
+
+def _warm_gain(warm_start, dof, nc):
+    if warm_start is None:
+        return None
+    cert = getattr(warm_start, "certificate", warm_start)
+    if not isinstance(cert, Certificate):
+        return None
+    if cert.is_dof != dof:
+        return None
+    F = cert.gain()
+    if dof and cert.controller.get("nc") != nc:
+        return None
+    return F
+
+
+def _cert_start(system, plant, F, dof, h_max, d, cond):
+    cert, report, reasons, *_ , solves_notes = solve_fixed_gain(system, plant, F, _ctrl(system, F, dof), h_max, d, None, cond)
+    return cert, reasons
+
+
+def design(system: System, h_max: float, d: float | None = None, *, controller: str = "sof", nc: int | None = None,
+           gamma: float | None = None, method: str = "default", max_iter: int | None = None, gain_bound: float | None = None,
+           gain_bound_kind: str = "spectral", decay: float | None = None, warm_start=None, progress=None, seed: int = 0,
+           starts: int = 3) -> DesignResult:
+    """Design a static (SOF) or dynamic (DOF, order nc) output-feedback H∞ controller.
+
+    Theorem 1 (d given: 0 < h(t) ≤ h_max, ḣ ≤ d) or Corollary 1 (d None: any delay rate) of
+    Parlakci (2023); Theorem 2 / Corollary 2 for ``controller="dof"`` (augmented plant).
+
+    Parameters
+    ----------
+    system : the plant.
+    h_max, d : delay bound and delay-rate bound (None for Corollary 1/2).
+    controller, nc : ``"sof"`` or ``"dof"`` (then nc ≥ 1 controller states).
+    gamma : None minimises γ; a value asks for any controller reaching it (stops there).
+    method : ``"default"`` (screened starts + monotone convex-overbounding descent) or ``"paper"``
+        (Algorithm 1, see :func:`jaxdelay.synthesis.algorithm1`).
+    max_iter : descent iterations (default 60; Algorithm 1: k_max, default 3000).
+    gain_bound, gain_bound_kind : optional F'F < αI (``"spectral"``) or trace(F'F) < α (``"trace"``).
+    decay : optional decay rate σ ≥ 0: the (1,1) block gets +σP during the design (eq. 29's shift);
+        the certificate itself is of the unshifted condition.
+    warm_start : a previous DesignResult or Certificate (its gain is tried first).
+    progress : callable receiving dicts with ``iteration, gamma, lambda, phase``.
+
+    Returns
+    -------
+    DesignResult; ``certified`` only when the certificate passed the exact verifier.
+    """
+    _check(h_max, gamma, controller, nc, method, gain_bound, gain_bound_kind, decay)
+    d = check_rate(d, True)
+    notes = []
+    if d is not None and d >= 1:
+        notes.append(f"d = {d:g} >= 1: the Q term of Theorem 1 cannot help, so Corollary 1 (any delay rate) is used")
+        d = None
+    if method == "paper":
+        from ._paper import design_paper
+        r = design_paper(system, h_max, d, controller=controller, nc=nc, gamma=gamma, max_iter=max_iter,
+                         gain_bound=gain_bound, gain_bound_kind=gain_bound_kind, decay=decay, progress=progress)
+        r.notes = notes + r.notes
+        return r
+    t0 = time.perf_counter()
+    if controller == "dof":
+        r = _design_dof(system, h_max, d, int(nc), gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start,
+                        progress, seed, starts)
+    else:
+        r = _design_sof(system, system, False, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay,
+                        _warm_gain(warm_start, False, None), progress, seed, starts)
+    r.notes = notes + r.notes
+    r.wall_time = time.perf_counter() - t0
+    return r
+
+
+def _design_sof(system, plant, dof, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_F, progress,
+                seed, starts, start_cert=None):
+    """The default method on ``plant`` (the system itself, or its augmentation for DOF)."""
+    t0 = time.perf_counter()
+    cond = condition_name(dof, d is not None)
+    max_iter = DEFAULT_MAX_ITER if max_iter is None else int(max_iter)
+    solves = 0
+    log, notes = [], []
+    # 1. starting certificates: the given one, the warm start, the screened gains
+    candidates = []  # (cert, origin)
+    if start_cert is not None:
+        candidates.append((start_cert, "sof embedding"))
+    if warm_F is not None:
+        c, _ = _cert_start(system, plant, warm_F, dof, h_max, d, cond)
+        solves += 1
+        if c is not None:
+            candidates.append((c, "warm start"))
+    screened = []
+    if start_cert is None and not (candidates and gamma is not None and candidates[0][0].gamma <= gamma):
+        screened = search_start(plant, h_max, keep=max(starts, 1) + 2, seed=seed,
+                                around=None if warm_F is None else warm_F)
+        for lb, F in screened:
+            if not _within_bound(F, gain_bound, gain_bound_kind):
+                continue
+            c, _ = _cert_start(system, plant, F, dof, h_max, d, cond)
+            solves += 1
+            if c is not None:
+                candidates.append((c, f"screen (lower bound {lb:.4g})"))
+            if len(candidates) >= starts:
+                break
+    start_info = {"screened": len(screened), "certified_starts": len(candidates)}
+    if not candidates:
+        cont = _continuation(system, plant, dof, h_max, d, cond, screened, gain_bound, gain_bound_kind, decay, progress)
+        if cont is None:
+            return DesignResult(False, None, h_max, d, None, 0, [], "infeasible_start", time.perf_counter() - t0, None,
+                                ["no starting gain could be certified at this h_max, even by continuation from smaller h_max"],
+                                "default", cond, solves, log, None, notes, start_info)
+        c, it_c, solves_c, hist_c = cont
+        solves += solves_c
+        candidates.append((c, "continuation in h_max"))
+        log.append({"phase": "continuation", "iterations": it_c})
+    candidates.sort(key=lambda x: x[0].gamma)
+    # 2. descent from the best few starts; keep the best verified end point
+    best_cert, best_hist, iters = None, [], 0
+    budget = max_iter
+    for idx, (c0, origin) in enumerate(candidates[: max(starts, 1)]):
+        F0 = c0.gain()
+        its = budget if idx == 0 else max(budget // 3, 5)
+        F, vals, hist, lg, ns = descend(plant, F0, _vals_of(c0), h_max, d, max_iter=its, gamma_target=gamma,
+                                        gain_bound=gain_bound, gain_bound_kind=gain_bound_kind, decay=decay,
+                                        progress=progress, it0=iters)
+        solves += ns
+        iters += len(lg)
+        log += [dict(e, start=idx) for e in lg]
+        cert = _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, decay)
+        solves += 1
+        cands = [x for x in (cert, c0) if x is not None]
+        cbest = min(cands, key=lambda x: x.gamma)
+        if best_cert is None or cbest.gamma < best_cert.gamma:
+            best_cert, best_hist = cbest, [c0.gamma] + hist
+            start_info["chosen"] = origin
+        if gamma is not None and best_cert.gamma <= gamma:
+            break
+    ok = best_cert is not None and (gamma is None or best_cert.gamma <= gamma * (1 + 1e-9))
+    status = "certified" if ok else "not_certified"
+    reasons = [] if ok else ([f"best certified γ {best_cert.gamma:.6g} is above the requested {gamma:.6g}"] if best_cert else
+                             ["no certificate"])
+    Fb = best_cert.gain() if best_cert is not None else None
+    collapsed = None
+    if dof and Fb is not None:
+        collapsed = is_collapsed_to_sof(Fb, system.m, system.p, rtol=1e-7)
+    return DesignResult(ok, best_cert.gamma if best_cert else None, h_max, d, best_cert if ok else best_cert, iters, best_hist,
+                        status, time.perf_counter() - t0, best_cert.controller if best_cert else None, reasons, "default",
+                        cond, solves, log, collapsed, notes, start_info)
+
+
+def _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, decay):
+    """A verified certificate for the descent's end point: its own matrices, else a fixed-gain SDP."""
+    ctrl = _ctrl(system, F, dof)
+    cert, report, reasons = certify_values(system, ctrl, vals, h_max, d, None, cond, {"method": "default"})
+    g_desc = math.sqrt(vals["gamma2"])
+    if cert is not None and cert.gamma <= g_desc * (1 + 1e-5):
+        return cert
+    c2, *_ = solve_fixed_gain(system, plant, F, ctrl, h_max, d, None, cond)
+    cands = [x for x in (cert, c2) if x is not None]
+    return min(cands, key=lambda x: x.gamma) if cands else None
+
+
+def _continuation(system, plant, dof, h_max, d, cond, screened, gain_bound, gain_bound_kind, decay, progress):
+    """No start certifies at h_max: certify one at a smaller h_max, then walk h_max up, descending at each."""
+    for lb, F in screened[:3]:
+        h = h_max
+        c = None
+        for _ in range(8):
+            h *= 0.5
+            c, _ = _cert_start(system, plant, F, dof, h, d, cond)
+            if c is not None:
+                break
+        if c is None:
+            continue
+        iters, solves, hist = 0, 0, []
+        factor = 1.5
+        while h < h_max:
+            Fc, vals, hs, lg, ns = descend(plant, c.gain(), _vals_of(c), h, d, max_iter=8, gain_bound=gain_bound,
+                                           gain_bound_kind=gain_bound_kind, decay=decay, progress=progress, it0=iters)
+            iters += len(lg)
+            solves += ns
+            hn = min(h_max, h * factor)
+            cn, _ = _cert_start(system, plant, Fc, dof, hn, d, cond)
+            solves += 1
+            if cn is None:
+                factor = 1 + (factor - 1) / 2
+                if factor < 1.02:
+                    break
+                continue
+            c, h = cn, hn
+            if progress:
+                progress({"iteration": iters, "gamma": c.gamma, "lambda": None, "phase": f"continuation h_max={h:.4g}"})
+        if h >= h_max and c is not None:
+            return c, iters, solves, hist
+    return None
+
+
+def _embed_sof(system, sof_cert: Certificate, nc: int):
+    """The SOF certificate as a DOF one (A_c = −aI, B_c = C_c = 0): exactly the same γ (the controller
+    states decouple; their blocks of Ω̂ are made negative by the choice of a and their P, Q, R, S)."""
+    F = sof_cert.gain()
+    m, p = system.m, system.p
+    h = sof_cert.h_max
+    rate = sof_cert.Q is not None
+    dd = sof_cert.d or 0.0
+    for a, pc, eps in ((1.0, 1.0, 1e-2), (10.0, 1.0, 1e-3), (1.0, 1.0, 1e-4), (0.1, 1.0, 1e-3)):
+        Ac = -a * np.eye(nc)
+        Fbar = dof_to_Fbar(Ac, np.zeros((nc, p)), np.zeros((m, nc)), F)
+        def blk(M, x):
+            out = np.zeros((M.shape[0] + nc,) * 2)
+            out[:M.shape[0], :M.shape[0]] = M
+            out[M.shape[0]:, M.shape[0]:] = x * np.eye(nc)
+            return out
+        s = eps / max(1.0, h * h * a * a)
+        cert = Certificate(sof_cert.condition.replace("1", "2"), h, sof_cert.d, sof_cert.gamma,
+                           dof_controller(Fbar, m, p), blk(sof_cert.P, pc), blk(sof_cert.Q, eps) if rate else None,
+                           blk(sof_cert.R, eps), blk(sof_cert.S, s), {"method": "sof embedding"})
+        if verify(system, cert).certified:
+            return cert
+    return None
+
+
+def _design_dof(system, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start, progress, seed, starts):
+    t0 = time.perf_counter()
+    sof = _design_sof(system, system, False, h_max, d, None if gamma is None else gamma, max_iter, gain_bound,
+                      gain_bound_kind, decay, _warm_gain(warm_start, False, None) or _sof_part(warm_start, system),
+                      progress, seed, starts)
+    plant = augment(system, nc)
+    cond = condition_name(True, d is not None)
+    start = _embed_sof(system, sof.certificate, nc) if sof.certificate is not None else None
+    warm_F = _warm_gain(warm_start, True, nc)
+    if start is None and warm_F is None:
+        r = _design_sof(system, plant, True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, None,
+                        progress, seed, starts)
+        r.notes.append("the SOF design gave no certificate to start from; the DOF design started from screened gains")
+    else:
+        r = _design_sof(system, plant, True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_F,
+                        progress, seed, starts, start_cert=start)
+    r.iterations += sof.iterations
+    r.sdp_solves += sof.sdp_solves
+    r.extra["sof_gamma"] = sof.gamma
+    r.extra["sof_iterations"] = sof.iterations
+    r.gamma_history = list(sof.gamma_history) + list(r.gamma_history)
+    if r.collapsed_to_sof:
+        r.notes.append("the DOF design collapsed to a static gain (B_c = C_c = 0): dynamics did not help here")
+    r.wall_time = time.perf_counter() - t0
+    return r
+
+
+def _sof_part(warm_start, system):
+    cert = getattr(warm_start, "certificate", warm_start)
+    if isinstance(cert, Certificate) and cert.is_dof:
+        return cert.gain()[: system.m, : system.p]
+    return None
+
+
+def design_max_h(system: System, gamma: float, d: float | None = None, *, h_start: float | None = None, rtol: float = 5e-3,
+                 h_cap: float = 100.0, progress=None, **kw) -> DesignResult:
+    """The largest h_max at which a controller with certified γ ≤ ``gamma`` was found.
+
+    Brackets from ``h_start`` (doubling up / halving down), then bisects to relative width ``rtol``;
+    each design is warm-started from the largest certified one so far. The LMI need not be
+    monotone in h_max, so this is the largest value met, not a proof that none above exists.
+    Other keyword arguments are those of :func:`design`.
+    """
+    if not (isinstance(gamma, (int, float)) and math.isfinite(gamma) and gamma > 0):
+        raise InputError(f"gamma must be a finite number > 0, got {gamma}", field="gamma")
+    t0 = time.perf_counter()
+    warm = kw.pop("warm_start", None)
+    best = None
+    hist = []
+    iters = solves = 0
+
+    def run(h):
+        nonlocal best, iters, solves, warm
+        r = design(system, h, d, gamma=gamma, warm_start=warm, **kw)
+        iters += r.iterations
+        solves += r.sdp_solves
+        hist.append({"h_max": h, "certified": r.certified, "gamma": r.gamma, "iterations": r.iterations})
+        if progress:
+            progress({"iteration": iters, "gamma": r.gamma, "lambda": None, "phase": f"h_max={h:.5g} {'ok' if r.certified else 'no'}"})
+        if r.certified and (best is None or h > best.h_max):
+            best = r
+            warm = r
+        return r.certified
+
+    h = h_start or (getattr(getattr(warm, "certificate", warm), "h_max", None) or 0.5)
+    lo = hi = None
+    if run(h):
+        lo = h
+        while lo * 1.5 <= h_cap:
+            if run(lo * 1.5):
+                lo *= 1.5
+            else:
+                hi = lo * 1.5
+                break
+    else:
+        hi = h
+        x = h
+        while x > 1e-3:
+            x /= 2
+            if run(x):
+                lo = x
+                break
+    if lo is not None and hi is not None:
+        while (hi - lo) > rtol * lo:
+            mid = 0.5 * (lo + hi)
+            if run(mid):
+                lo = mid
+            else:
+                hi = mid
+    wall = time.perf_counter() - t0
+    if best is None:
+        return DesignResult(False, None, None, d, None, iters, [], "not_certified", wall, None,
+                            [f"no h_max >= 1e-3 found with certified γ <= {gamma:g}"], kw.get("method", "default"),
+                            sdp_solves=solves, extra={"h_history": hist})
+    best.iterations, best.sdp_solves, best.wall_time = iters, solves, wall
+    best.extra["h_history"] = hist
+    best.extra["h_upper_tried"] = hi
+    return best

@@ -1,0 +1,48 @@
+"""The outcome of a design: the verified certificate and the record of how it was found."""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from ..certificate import Certificate
+
+
+@dataclasses.dataclass
+class DesignResult:
+    """Result of :func:`jaxdelay.synthesis.design` / :func:`design_max_h`.
+
+    ``certified`` is True only when ``certificate`` passed :func:`jaxdelay.verify`; ``gamma`` and
+    ``h_max`` are then the certificate's (γ is an upper bound on the L2 gain for every delay
+    0 < h(t) ≤ h_max, with ḣ ≤ d for Theorem 1/2). ``gamma_history`` is the γ of every accepted
+    descent iteration (non-increasing for the default method); ``log`` has one dict per iteration
+    (for ``method="paper"``: k, λ_k, the step statuses). ``status`` is one of ``certified``,
+    ``not_certified``, ``infeasible_start``, ``max_iter``, ``error``.
+    """
+
+    certified: bool
+    gamma: float | None
+    h_max: float | None
+    d: float | None
+    certificate: Certificate | None
+    iterations: int
+    gamma_history: list[float]
+    status: str
+    wall_time: float
+    controller: dict | None
+    reasons: list[str]
+    method: str
+    condition: str = ""
+    sdp_solves: int = 0
+    log: list[dict] = dataclasses.field(default_factory=list)
+    collapsed_to_sof: bool | None = None
+    notes: list[str] = dataclasses.field(default_factory=list)
+    start: dict | None = None
+    extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        out = {k: getattr(self, k) for k in ("certified", "gamma", "h_max", "d", "iterations", "gamma_history", "status",
+                                             "wall_time", "controller", "reasons", "method", "condition", "sdp_solves",
+                                             "collapsed_to_sof", "notes", "start")}
+        out["certificate"] = None if self.certificate is None else self.certificate.to_dict()
+        out.update(self.extra)
+        return out
