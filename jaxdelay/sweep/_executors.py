@@ -29,6 +29,9 @@ class SerialExecutor:
     def close(self):
         pass
 
+    def warm_up(self):
+        pass
+
     def describe(self) -> str:
         return "1 worker (this process)"
 
@@ -52,6 +55,12 @@ class LocalExecutor:
 
     def submit(self, fn, *args):
         return self.pool.submit(fn, *args)
+
+    def warm_up(self):
+        """Start every worker and let it import the SDP stack in the background."""
+        from ._work import warm_up
+        for _ in range(self.slots):
+            self.pool.submit(warm_up)
 
     def close(self):
         self.pool.shutdown(wait=True, cancel_futures=True)
@@ -82,6 +91,9 @@ class DaskExecutor:
 
     def submit(self, fn, *args):
         return self.executor.submit(fn, *args)
+
+    def warm_up(self):
+        pass
 
     def close(self):
         try:

@@ -94,6 +94,19 @@ def _run(spec, store, out, workers, scheduler, progress, plot, t0, make_executor
     done = {(p["i_d"], p["i_h"], p["i_g"]) for p in done_rows if p["status"] != "error"}
     resumed = len(done)
 
+    # workers start now, so that their imports overlap with the JAX screen's compilation
+    ex = make_executor(workers, scheduler) if len(done) < spec.n_points else None
+    try:
+        return _run_with(spec, store, out, progress, plot, t0, ex, done, resumed)
+    finally:
+        if ex is not None:
+            ex.close()
+
+
+def _run_with(spec, store, out, progress, plot, t0, ex, done, resumed):
+    D, H, G = spec.shape
+    if ex is not None:
+        ex.warm_up()
     # 1. screen (stored, so a resume does not redo it)
     scr = store.screen_rows()
     if len(scr) < D * H:
@@ -130,7 +143,8 @@ def _run(spec, store, out, workers, scheduler, progress, plot, t0, make_executor
                 open_cols[(i_d, i_h)] = rest
 
     # 3. chains of columns
-    ex = make_executor(workers, scheduler) if open_cols else None
+    if not open_cols:
+        ex = None
     slots = ex.slots if ex else 1
     chains = _chains(spec, open_cols, slots, store)
 
@@ -143,8 +157,6 @@ def _run(spec, store, out, workers, scheduler, progress, plot, t0, make_executor
             sdp_run = _drive(spec, store, ex, chains, open_cols, scr, bar)
     finally:
         bar.close()
-        if ex is not None:
-            ex.close()
 
     # 4. export
     files = [str(store.export_csv())]

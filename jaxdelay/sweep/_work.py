@@ -110,6 +110,13 @@ def design_column(system, controller: str, nc, h_max: float, d, gammas, warm_sta
                 "wall_time": time.perf_counter() - t0, "worker": _worker_id(), "warm": warm_start}
 
 
+def warm_up() -> None:
+    """Import what a column needs (cvxpy, the LMI builder, the verifier) ahead of the first column."""
+    import cvxpy  # noqa: F401
+    from ..lmi import analysis  # noqa: F401
+    from .. import verify  # noqa: F401
+
+
 # -- local worker processes ----------------------------------------------------------------
 
 
