@@ -87,10 +87,17 @@ def design_column(system, controller: str, nc, h_max: float, d, gammas, warm_sta
             kw["nc"] = nc
         r = design(system, float(h_max), d, controller=controller, warm_start=warm_start, **kw)
         cert = r.certificate if r.certified else None
-        gs = float(r.gamma) if cert is not None else None
-        if cert is not None:
-            gs = float(cert.gamma)
-        why = (f"the design's smallest certified γ here is {gs:.6g}" if gs is not None
+        source = "design"
+        solves_extra = 0
+        # The neighbour's controller is a candidate too (one SDP): keep whichever certifies the smaller γ.
+        if warm_start is not None and getattr(warm_start, "controller", None) is not None:
+            from ..lmi.analysis import analyze
+            a = analyze(system, warm_start.controller, float(h_max), d)
+            solves_extra = len(a.attempts)
+            if a.certified and (cert is None or a.gamma < cert.gamma):
+                cert, source = a.certificate, f"the controller designed at h_max = {warm_start.h_max:g}"
+        gs = float(cert.gamma) if cert is not None else None
+        why = (f"the smallest γ certified here (by {source}) is {gs:.6g}" if gs is not None
                else "the design found no certified controller: " + "; ".join(getattr(r, "reasons", []) or [str(r.status)]))
         statuses = _statuses(system, cert, gammas, gs if gs is not None else math.inf, why)
         F = None
@@ -100,6 +107,7 @@ def design_column(system, controller: str, nc, h_max: float, d, gammas, warm_sta
         solves = getattr(r, "sdp_solves", None)
         if solves is None:
             solves = 2 * int(iters or 0) or 1
+        solves = int(solves) + solves_extra
         return {"gamma_star": gs, "certificate": None if cert is None else cert.to_dict(), "statuses": statuses,
                 "sdp": 1, "sdp_solves": int(solves), "iterations": None if iters is None else int(iters),
                 "wall_time": time.perf_counter() - t0, "worker": _worker_id(), "F": F,
