@@ -43,6 +43,36 @@ def _edges(v: np.ndarray, log: bool = False) -> np.ndarray:
     return np.exp(e) if log else e
 
 
+class _Axis:
+    """Grid values to plot coordinates. A uniform grid is drawn to scale; an irregular one (such
+    as γ values clustered near the frontier) gets equal-sized cells at index positions, with the
+    grid values as tick labels, and curves are placed by piecewise-linear interpolation between
+    the grid values, so a curve crosses a cell boundary exactly between the two grid values."""
+
+    def __init__(self, v, log: bool = False):
+        self.v = np.asarray(v, float)
+        dv = np.diff(np.log(self.v) if log else self.v)
+        self.warped = len(self.v) > 2 and dv.max() > 1.5 * dv.min()
+        self.log = log and not self.warped
+        self.edges = np.arange(len(self.v) + 1) - 0.5 if self.warped else _edges(self.v, self.log)
+
+    def __call__(self, x):
+        x = np.asarray(x, float)
+        if not self.warped:
+            return x
+        i = np.arange(len(self.v))
+        lo = i[0] + (x - self.v[0]) / (self.v[1] - self.v[0])           # linear beyond the ends
+        hi = i[-1] + (x - self.v[-1]) / (self.v[-1] - self.v[-2])
+        return np.where(x < self.v[0], lo, np.where(x > self.v[-1], hi, np.interp(x, self.v, i)))
+
+    def apply(self, set_lim, set_scale, set_ticks):
+        set_lim(self.edges[0], self.edges[-1])
+        if self.log:
+            set_scale("log")
+        if self.warped:
+            set_ticks(np.arange(len(self.v)), [f"{x:g}" for x in self.v])
+
+
 def _title(result, d=None) -> str:
     what = "fixed-gain analysis" if result.kind == "fixed gain" else "synthesis (one design per column)"
     cond = CONDITION_TEXT.get(result.condition, result.condition)
@@ -74,36 +104,36 @@ def status_heatmap(result, *, d_index=None, ax=None):
     else:
         fig, axes = ax.figure, np.array([ax])
     g = result.gamma
-    logy = len(g) > 1 and g.max() / g.min() > 20
-    xe, ye = _edges(result.h_max), _edges(g, logy)
+    X = _Axis(result.h_max)
+    Y = _Axis(g, log=len(g) > 1 and g.max() / g.min() > 20)
+    xe, ye = X.edges, Y.edges
     for k, i_d in enumerate(idx):
         a = axes[k]
         codes = np.vectorize(lambda s: order.index(s) if s in order else 4)(result.status[i_d].T) if result.status.size else None
         a.pcolormesh(xe, ye, codes, cmap=cmap, vmin=-0.5, vmax=len(order) - 0.5, edgecolors="white", linewidth=0.4)
         gs = result.gamma_star[i_d]
         lb = result.lower_bound[i_d]
+        hx = X(result.h_max)
         m = np.isfinite(gs)
         if m.any():
-            a.plot(result.h_max[m], gs[m], "o-", color="black", lw=1.6, ms=3.5, label="γ*: smallest certified γ")
+            a.plot(hx[m], Y(gs[m]), "o-", color="black", lw=1.6, ms=3.5, label="γ*: smallest certified γ")
         lbm = np.isfinite(lb) & (lb > 0)
         if lbm.any():
-            a.plot(result.h_max[lbm], lb[lbm], "--", color="#D55E00", lw=1.6,
+            a.plot(hx[lbm], Y(lb[lbm]), "--", color="#D55E00", lw=1.6,
                    label=("lower bound: H∞ norm, constant delays" if result.kind == "fixed gain"
                           else "lower bound, any controller"))
         gh = result.gamma_hinf[i_d]
         if np.isfinite(gh).any():
-            a.plot(result.h_max[np.isfinite(gh)], gh[np.isfinite(gh)], ":", color="#0072B2", lw=1.6,
+            a.plot(hx[np.isfinite(gh)], Y(gh[np.isfinite(gh)]), ":", color="#0072B2", lw=1.6,
                    label="designed loop: H∞ norm, constant delays")
         unst = np.isinf(lb)
         if unst.any():
-            a.plot(result.h_max[unst], np.full(unst.sum(), ye[-1]), "v", color="#D55E00", ms=5, clip_on=False,
+            a.plot(hx[unst], np.full(unst.sum(), ye[-1]), "v", color="#D55E00", ms=5, clip_on=False,
                    label="unstable at a constant delay ≤ h_max")
-        a.set_xlim(xe[0], xe[-1])
-        a.set_ylim(ye[0], ye[-1])
-        if logy:
-            a.set_yscale("log")
+        X.apply(a.set_xlim, a.set_xscale, a.set_xticks)
+        Y.apply(a.set_ylim, a.set_yscale, a.set_yticks)
         a.set_xlabel("delay bound $h_{\\max}$ (s)")
-        a.set_ylabel("γ, bound on the L$_2$ gain (–)")
+        a.set_ylabel("γ, bound on the L$_2$ gain (–)" + (": grid values" if Y.warped else ""))
         d = result.d[i_d]
         a.set_title(_title(result, d) if k == 0 else (f"d = {d:g}" if np.isfinite(d) else ""), fontsize=9)
     for a in axes[len(idx):]:

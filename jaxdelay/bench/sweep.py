@@ -14,7 +14,7 @@ from pathlib import Path
 
 TITLE = "sweeps (issue 5): Example 2 SOF map, 160 points, wall time with 1 and 2 workers, SDPs vs grid size"
 
-GRID = {"h_max": {"start": 0.05, "stop": 1.0, "step": 0.05}, "gamma": [1.4, 2.0, 2.05, 2.09, 2.2, 2.5, 3.0, 4.0]}
+GRID = {"h_max": {"start": 0.05, "stop": 1.0, "step": 0.05}, "gamma": [1.4, 1.9, 1.95, 2.0, 2.05, 2.09, 2.2, 2.5]}
 SPECS = {
     # the fixed gain is the paper's printed Example 2 controller
     "fixed gain": {"name": "example2_sof_paper_gain", "system": "paper:2", "controller": "sof", "condition": "corollary1",

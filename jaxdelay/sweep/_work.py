@@ -85,17 +85,23 @@ def design_column(system, controller: str, nc, h_max: float, d, gammas, warm_sta
         kw = dict(options)
         if controller == "dof":
             kw["nc"] = nc
-        r = design(system, float(h_max), d, controller=controller, warm_start=warm_start, **kw)
-        cert = r.certificate if r.certified else None
-        source = "design"
         solves_extra = 0
-        # The neighbour's controller is a candidate too (one SDP): keep whichever certifies the smaller γ.
+        start = None
+        # The neighbour's controller, analysed here (one SDP), is the warm start; it is also a
+        # candidate answer: keep whichever certifies the smaller γ.
         if warm_start is not None and getattr(warm_start, "controller", None) is not None:
             from ..lmi.analysis import analyze
             a = analyze(system, warm_start.controller, float(h_max), d)
             solves_extra = len(a.attempts)
-            if a.certified and (cert is None or a.gamma < cert.gamma):
-                cert, source = a.certificate, f"the controller designed at h_max = {warm_start.h_max:g}"
+            if a.certified:
+                start = a.certificate
+        r = _continue(system, controller, nc, float(h_max), d, start, kw) if start is not None else None
+        if r is None:
+            r = design(system, float(h_max), d, controller=controller, warm_start=warm_start, **kw)
+        cert = r.certificate if r.certified else None
+        source = "design"
+        if start is not None and (cert is None or start.gamma < cert.gamma):
+            cert, source = start, f"the controller designed at h_max = {warm_start.h_max:g}"
         gs = float(cert.gamma) if cert is not None else None
         why = (f"the smallest γ certified here (by {source}) is {gs:.6g}" if gs is not None
                else "the design found no certified controller: " + "; ".join(getattr(r, "reasons", []) or [str(r.status)]))
@@ -123,6 +129,34 @@ def warm_up() -> None:
     import cvxpy  # noqa: F401
     from ..lmi import analysis  # noqa: F401
     from .. import verify  # noqa: F401
+
+
+def _continue(system, controller, nc, h_max, d, start, kw):
+    """Descent from a certified start (the neighbour's controller at this h_max), skipping the
+    design's random start search: that search is what a warm start along h_max makes redundant,
+    and it dominates the design time. Uses the synthesis module's descent directly; returns None
+    (the caller then runs the full ``design``) when that internal interface is not as expected or
+    the options ask for something else (the paper's Algorithm 1)."""
+    if kw.get("method", "default") != "default" or (d is not None and d >= 1):
+        return None
+    try:
+        import inspect
+        from .._system import augment
+        from ..synthesis import _design as sd
+
+        if "start_cert" not in inspect.signature(sd._design_sof).parameters:
+            return None
+        dof = controller == "dof"
+        plant = augment(system, int(nc)) if dof else system
+        t0 = time.perf_counter()
+        r = sd._design_sof(system, plant, dof, h_max, d, None, kw.get("max_iter"), kw.get("gain_bound"),
+                           kw.get("gain_bound_kind", "spectral"), kw.get("decay"), None, None, kw.get("seed", 0),
+                           kw.get("starts", 3), start_cert=start)
+        r.wall_time = time.perf_counter() - t0
+        r.notes.append("continued from the neighbouring h_max's controller (no random start search)")
+        return r
+    except (ImportError, AttributeError, TypeError):
+        return None
 
 
 # -- local worker processes ----------------------------------------------------------------
