@@ -287,3 +287,25 @@ def test_synthesis_columns_chain_warm_starts(tmp_path, monkeypatch):
     assert np.isfinite(res.gamma_star[0]).all() and np.isfinite(res.gamma_hinf[0]).all()
     assert (res.gamma_hinf[0] <= res.gamma_star[0]).all()         # the designed loop's norm is below its certificate
     assert summary.sdp_columns == 3 and summary.sdp_solves >= 18   # 2 per iteration, plus the neighbour-gain checks
+
+
+@pytest.mark.slow
+def test_real_synthesis_sweep_example2(tmp_path):
+    """A small real synthesis sweep (jaxdelay.synthesis.design): the feedthrough bound √2 proves
+    γ = 1.4 impossible for every controller, large γ are certified, and every column's stored
+    certificate verifies independently at each certified γ."""
+    import dataclasses
+    import json
+    spec = write_spec(tmp_path, gain="", grid_h="[0.3, 0.5]", grid_g="[1.4, 1.9, 2.1, 3.0]")
+    summary = run_sweep(load_spec(spec), tmp_path / "o", workers=1, progress=False, plot=False)
+    res = load_result(tmp_path / "o")
+    assert (res.status[0, :, 0] == "infeasible").all()
+    assert (res.status[0, :, 2:] == "certified").all()
+    assert summary.sdp_columns == 2 and summary.counts["error"] == 0
+    system = load_system("paper:2")
+    con = sqlite3.connect(tmp_path / "o" / "results.sqlite")
+    for i_h, cert in con.execute("SELECT i_h, certificate FROM columns WHERE certificate IS NOT NULL"):
+        c = cert_from_dict(json.loads(cert))
+        for i_g, g in enumerate(res.gamma):
+            if res.status[0, i_h, i_g] == "certified":
+                assert verify(system, dataclasses.replace(c, gamma=float(g))).certified

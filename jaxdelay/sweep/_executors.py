@@ -48,7 +48,7 @@ class LocalExecutor:
         saved = {k: os.environ.get(k) for k in _THREAD_VARS}
         for k in _THREAD_VARS:          # one thread per worker: N workers on N cores, no oversubscription
             os.environ.setdefault(k, "1")
-        os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+        # JAX keeps its threads: a chain head (a cold design, the random start search in JAX) runs alone.
         self._saved = saved
         self.pool = cf.ProcessPoolExecutor(max_workers=self.slots, mp_context=mp.get_context("spawn"),
                                            initializer=init_local_worker, initargs=(os.getpid(),))

@@ -146,7 +146,7 @@ def _run_with(spec, store, out, progress, plot, t0, ex, done, resumed):
     if not open_cols:
         ex = None
     slots = ex.slots if ex else 1
-    chains = _chains(spec, open_cols, slots, store)
+    chains, deferred = _chains(spec, open_cols, slots, store)
 
     from tqdm import tqdm
     bar = tqdm(total=spec.n_points, initial=resumed + len(screened_now), unit="pt", desc=spec.name, file=sys.stderr,
@@ -154,7 +154,7 @@ def _run_with(spec, store, out, progress, plot, t0, ex, done, resumed):
     sdp_run = 0
     try:
         if ex is not None:
-            sdp_run = _drive(spec, store, ex, chains, open_cols, scr, bar)
+            sdp_run = _drive(spec, store, ex, chains, deferred, open_cols, scr, bar)
     finally:
         bar.close()
 
@@ -188,34 +188,53 @@ def _point(spec, i_d, i_h, i_g, status, gamma_star, lb, by, msg, gamma_hinf=None
 
 
 def _chains(spec, open_cols, slots, store):
-    """Lists of columns to run in order. Fixed gain: every column alone. Synthesis: per d, runs of
-    increasing h_max, split into contiguous pieces so that ``slots`` workers have work."""
+    """Lists of columns to run in order, and the columns held back until a chain head is done.
+
+    Fixed gain: every column alone. Synthesis, per d: the columns of increasing h_max form one
+    run. Without a finished certified column below it (from an earlier run), the run's first
+    column is designed alone first (the expensive cold design, with its random start search);
+    the rest is then split into contiguous pieces, one per worker, each started from the nearest
+    certified controller below it. Cold designs in the middle of the h_max range would cost more
+    than the parallelism wins.
+    """
     if spec.fixed_gain:
-        return [deque([(c, None)]) for c in sorted(open_cols)]
-    from ..certificate import from_dict as cert_from_dict
-    finished = store.columns()
+        return [deque([(c, None)]) for c in sorted(open_cols)], {}
     per_d = {}
     for (i_d, i_h) in sorted(open_cols):
         per_d.setdefault(i_d, []).append(i_h)
     pieces = max(1, math.ceil(slots / max(1, len(per_d))))
-    chains = []
+    chains, deferred = [], {}
     for i_d, hs in per_d.items():
-        k = min(pieces, len(hs))
-        bounds = [round(j * len(hs) / k) for j in range(k + 1)]
-        for a, b in zip(bounds[:-1], bounds[1:]):
-            seg = hs[a:b]
-            warm = None  # the nearest finished column below, from an earlier run
-            below = [j for (dd, j), c in finished.items() if dd == i_d and j < seg[0] and c.get("certificate")]
-            if below:
-                try:
-                    warm = cert_from_dict(finished[(i_d, max(below))]["certificate"])
-                except Exception:  # a warm start is only a hint
-                    warm = None
-            chains.append(deque([((i_d, i_h), warm if j == 0 else "chain") for j, i_h in enumerate(seg)]))
-    return chains
+        warm = _finished_below(store, i_d, hs[0])
+        if warm is None:
+            chains.append(deque([((i_d, hs[0]), None)]))
+            if hs[1:]:
+                deferred[i_d] = (hs[0], hs[1:], pieces)
+        else:
+            chains += _split(i_d, hs, pieces, warm)
+    return chains, deferred
 
 
-def _drive(spec, store, ex, chains, open_cols, scr, bar) -> int:
+def _finished_below(store, i_d, i_h):
+    from ..certificate import from_dict as cert_from_dict
+    finished = store.columns()
+    below = [j for (dd, j), c in finished.items() if dd == i_d and j < i_h and c.get("certificate")]
+    if not below:
+        return None
+    try:
+        return cert_from_dict(finished[(i_d, max(below))]["certificate"])
+    except Exception:  # a warm start is only a hint
+        return None
+
+
+def _split(i_d, hs, pieces, warm):
+    k = max(1, min(pieces, len(hs)))
+    bounds = [round(j * len(hs) / k) for j in range(k + 1)]
+    return [deque([((i_d, i_h), warm if j == 0 else "chain") for j, i_h in enumerate(hs[a:b])])
+            for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def _drive(spec, store, ex, chains, deferred, open_cols, scr, bar) -> int:
     from ._work import design_column, fixed_gain_column
 
     in_flight = {}
@@ -258,6 +277,9 @@ def _drive(spec, store, ex, chains, open_cols, scr, bar) -> int:
             store.write_points(pts, col)
             solved += 1 if "error" not in res else 0
             bar.update(len(pts))
+            if i_d in deferred and deferred[i_d][0] == i_h:   # a chain head is done: release the rest
+                _, rest, pieces = deferred.pop(i_d)
+                chains.extend(_split(i_d, rest, pieces, res.get("warm")))
         fill()
     return solved
 
