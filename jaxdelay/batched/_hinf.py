@@ -16,6 +16,7 @@ import jax.numpy as jnp
 
 from ._common import batch_shape, broadcast_batch, complex_dtype, float_dtype
 from ._roots import DEFAULT_NODES, DEFAULT_NEWTON, _roots_one
+from ._linalg import solve as small_solve
 
 GRID = 160         # logarithmic grid points
 DECADES = (-3.0, 2.0)
@@ -31,7 +32,7 @@ def sigma_max(A, Ah, B, C, D, h, w):
     n = A.shape[-1]
     s = (1j * w).astype(cdt)
     M = s[:, None, None] * jnp.eye(n, dtype=cdt) - A.astype(cdt) - Ah.astype(cdt) * jnp.exp(-s * h)[:, None, None]
-    X = jnp.linalg.solve(M, jnp.broadcast_to(B.astype(cdt), (w.shape[0],) + B.shape))
+    X = small_solve(M, B.astype(cdt))
     H = C.astype(cdt) @ X + D.astype(cdt)
     r, q = H.shape[-2:]
     Gm = jnp.conj(jnp.swapaxes(H, -1, -2)) @ H if q <= r else H @ jnp.conj(jnp.swapaxes(H, -1, -2))

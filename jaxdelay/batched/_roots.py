@@ -15,8 +15,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._common import batch_shape, broadcast_batch, complex_dtype, float_dtype
+from ._linalg import solve as small_solve
 
-DEFAULT_NODES = 12
+DEFAULT_NODES = 10
 DEFAULT_NEWTON = 6
 
 
@@ -55,7 +56,7 @@ def _newton_step(A, Ah, h, s):
     e = jnp.exp(-s * h)[:, None, None]
     M = s[:, None, None] * I - Ac - Ahc * e
     Mp = I + h * Ahc * e
-    return 1.0 / jnp.trace(jnp.linalg.solve(M, Mp), axis1=-2, axis2=-1)
+    return 1.0 / jnp.trace(small_solve(M, Mp), axis1=-2, axis2=-1)
 
 
 def _newton(A, Ah, h, s, iters: int):
@@ -80,7 +81,7 @@ def _roots_one(A, Ah, h, num: int, N: int, newton: int):
     h_safe = jnp.where(positive, h, 1.0)
     # Starting points carry no derivative: the Newton polish carries it (implicit function).
     G = jax.lax.stop_gradient(generator_matrix(A, Ah, h_safe, N))
-    ev_delay = jnp.linalg.eig(G)[0].astype(cdt)
+    ev_delay = jnp.linalg.eigvals(G).astype(cdt)
     ev0 = jnp.linalg.eigvals(jax.lax.stop_gradient(A + Ah)).astype(cdt)
     k_delay = min(num, ev_delay.shape[-1])
     _, idx = jax.lax.top_k(ev_delay.real, k_delay)
