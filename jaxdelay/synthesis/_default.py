@@ -29,7 +29,7 @@ def _cond(P):
 
 
 def descend(plant, F, vals, h_max, d, *, max_iter=60, tol=1e-4, gamma_target=None, gain_bound=None,
-            gain_bound_kind="spectral", decay=None, progress=None, chain=None, it0=0):
+            gain_bound_kind="spectral", decay=None, progress=None, chain=("CLARABEL",), it0=0):
     """Run the descent from a feasible point. ``vals``: P, Q, R, S, gamma2 (plant coordinates).
 
     Returns (F, vals, history, log, solves): the last accepted point and the γ of every accepted

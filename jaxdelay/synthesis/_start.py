@@ -11,58 +11,95 @@ import numpy as np
 
 from .._system import System
 
-BATCH = 1024  # one compiled shape for every call
+BATCH = 1024  # gains per stability screen (one compiled shape for every call)
+HINF_BATCH = 64  # gains per H∞ screen
+
+
+def _enable_compile_cache():
+    """Compiling the batched screens costs ~30 s per plant shape; keep the compiled code on disk
+    (``~/.cache/jaxdelay/xla``) unless the user already chose a JAX compilation cache."""
+    import os
+
+    import jax
+
+    try:
+        if not jax.config.jax_compilation_cache_dir:
+            path = os.path.join(os.path.expanduser("~"), ".cache", "jaxdelay", "xla")
+            os.makedirs(path, exist_ok=True)
+            jax.config.update("jax_compilation_cache_dir", path)
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    except Exception:  # noqa: BLE001 - a cache is an optimisation only
+        pass
+
+
+def _stable(plant: System, F, h_max):
+    from ..batched import screen
+
+    r = screen(plant, F, h_max, n_delays=4, n_samples=0, n_edge=0, hinf=False)
+    a = np.array(r.abscissa_max, dtype=float)
+    return np.where(np.isfinite(a), a, np.inf)
 
 
 def _score(plant: System, F, h_max):
     from ..batched import screen
 
-    r = screen(plant, F, h_max, n_delays=5, n_samples=0, n_edge=0, hinf=True)
+    r = screen(plant, F, h_max, n_delays=4, n_samples=0, n_edge=0, hinf=True)
     g = np.array(r.gamma_lower, dtype=float)
-    g[~np.asarray(r.stable, bool)] = np.inf
+    g[~np.array(r.stable, dtype=bool)] = np.inf
     g[~np.isfinite(g)] = np.inf
     return g
 
 
-def random_gains(m, p, k, rng, scale_lo=-2.0, scale_hi=4.0):
+def random_gains(m, p, k, rng, scale_lo=-2.0, scale_hi=4.5):
     mag = 10.0 ** rng.uniform(scale_lo, scale_hi, size=(k, 1, 1))
     return rng.standard_normal((k, m, p)) * mag
 
 
-def search_start(plant: System, h_max: float, *, n: int = 2 * BATCH, keep: int = 4, seed: int = 0, around=None,
-                 refine: int = 2):
+def _pad(F, k):
+    return np.concatenate([F, np.zeros((-len(F) % k,) + F.shape[1:])]) if len(F) % k else F
+
+
+def search_start(plant: System, h_max: float, *, keep: int = 4, seed: int = 0, around=None, refine: int = 1):
     """The ``keep`` best gains by the screening lower bound, best first: list of (bound, F).
 
-    ``around`` (a gain) adds perturbations of it to the pool. ``refine`` rounds resample around the
-    best so far with shrinking spread (a crude batched cross-entropy search).
+    1024 random gains (log-uniform magnitudes from 10⁻² to 10^4.5, plus perturbations of ``around``)
+    are screened for stability of every frozen loop at constant delays in [0, h_max]; 64 of the
+    stable ones are scored by their largest constant-delay H∞ norm (a lower bound on any γ they could
+    certify); ``refine`` rounds resample around the best (a crude batched cross-entropy step).
     """
+    _enable_compile_cache()
     rng = np.random.default_rng(seed)
     m, p = plant.m, plant.p
-    pool = [random_gains(m, p, n, rng)]
+    F = random_gains(m, p, BATCH, rng)
     if around is not None:
         a = np.asarray(around, float)
-        pool.append(a[None] * (1 + 0.3 * rng.standard_normal((BATCH, m, p))))
-    F = np.concatenate(pool)
-    F = np.concatenate([F, np.zeros((-len(F) % BATCH, m, p))])
-    g = np.concatenate([_score(plant, F[i:i + BATCH], h_max) for i in range(0, len(F), BATCH)])
+        F[: BATCH // 4] = a[None] * (1 + 0.3 * rng.standard_normal((BATCH // 4, m, p)))
+        F[0] = a
+    ab = _stable(plant, F, h_max)
+    stable = np.flatnonzero(ab < 0)
+    if len(stable) == 0:
+        return []
+    pick = stable if len(stable) <= HINF_BATCH else rng.choice(stable, HINF_BATCH, replace=False)
+    if around is not None and 0 in stable and 0 not in pick:
+        pick[0] = 0
+    Fs = F[pick]
+    g = _score(plant, _pad(Fs, HINF_BATCH), h_max)[: len(Fs)]
     for r in range(refine):
-        order = np.argsort(g)[:16]
-        elite = F[order][np.isfinite(g[order])]
+        order = np.argsort(g)[:8]
+        elite = Fs[order][np.isfinite(g[order])]
         if len(elite) == 0:
             break
         spread = 0.3 / (r + 1)
-        idx = rng.integers(0, len(elite), BATCH)
-        new = elite[idx] * (1 + spread * rng.standard_normal((BATCH, m, p))) + spread * 0.1 * rng.standard_normal((BATCH, m, p))
+        new = elite[rng.integers(0, len(elite), HINF_BATCH)] * (1 + spread * rng.standard_normal((HINF_BATCH, m, p)))
         gn = _score(plant, new, h_max)
-        F, g = np.concatenate([F, new]), np.concatenate([g, gn])
+        Fs, g = np.concatenate([Fs, new]), np.concatenate([g, gn])
     order = np.argsort(g)
     out = []
     for i in order:
         if not np.isfinite(g[i]) or len(out) >= keep:
             break
-        # keep distinct candidates only
-        if all(np.linalg.norm(F[i] - f) > 1e-3 * (1 + np.linalg.norm(f)) for _, f in out):
-            out.append((float(g[i]), F[i]))
+        if all(np.linalg.norm(Fs[i] - f) > 1e-3 * (1 + np.linalg.norm(f)) for _, f in out):
+            out.append((float(g[i]), Fs[i]))
     return out
 
 
