@@ -49,6 +49,13 @@ def screen_gain(plant: System, F, h_values, *, n_delays: int = DEFAULT_DELAYS, n
     g, a, _ = hinf_norm(ex(cl.A), ex(cl.Ah), ex(cl.B), ex(cl.C), ex(cl.D), jnp.asarray(delays), return_details=True)
     g, a = np.asarray(g), np.asarray(a)          # (P, H)
     a = np.where(np.isnan(a), -np.inf, a)         # undefined is no proof of anything
+    if (a > ABSCISSA_TOL).any():
+        # instability is claimed only from roots whose Newton polish converged (a root of the
+        # characteristic equation to machine precision, not a collocation artefact)
+        from ..batched import rightmost_roots
+        s, ok = rightmost_roots(ex(cl.A), ex(cl.Ah), jnp.asarray(delays), num=4, return_status=True)
+        re = np.where(np.asarray(ok), np.asarray(s).real, -np.inf).max(axis=-1)
+        a = np.where(a > ABSCISSA_TOL, np.minimum(a, np.where(re > ABSCISSA_TOL, re, 0.0)), a)
     out = []
     for h in h_values:
         mask = delays <= h * (1 + 1e-12)
