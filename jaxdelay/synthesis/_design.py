@@ -179,7 +179,7 @@ def _design_sof(system, plant, dof, h_max, d, gamma, max_iter, gain_bound, gain_
     budget = max_iter
     for idx, (c0, origin) in enumerate(candidates[: max(starts, 1)]):
         F0 = c0.gain()
-        its = budget if idx == 0 else max(budget // 3, 5)
+        its = max(budget // max(min(len(candidates), starts), 1), 5)
         F, vals, hist, lg, ns = descend(plant, F0, _vals_of(c0), h_max, d, max_iter=its, gamma_target=gamma,
                                         gain_bound=gain_bound, gain_bound_kind=gain_bound_kind, decay=decay,
                                         progress=progress, it0=iters)

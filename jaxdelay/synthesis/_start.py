@@ -93,9 +93,17 @@ def search_start(plant: System, h_max: float, *, keep: int = 4, seed: int = 0, a
         new = elite[rng.integers(0, len(elite), HINF_BATCH)] * (1 + spread * rng.standard_normal((HINF_BATCH, m, p)))
         gn = _score(plant, new, h_max)
         Fs, g = np.concatenate([Fs, new]), np.concatenate([g, gn])
-    order = np.argsort(g)
+    # best per magnitude band first (small, moderate, high gain: the problem has several local optima
+    # and the lowest screening bound often sits at a high gain the LMI cannot certify as closely)
     out = []
-    for i in order:
+    mags = np.log10(np.linalg.norm(Fs.reshape(len(Fs), -1), axis=1) + 1e-300)
+    for lo_, hi_ in ((-np.inf, 0.5), (0.5, 2.0), (2.0, np.inf)):
+        band = np.flatnonzero((mags >= lo_) & (mags < hi_) & np.isfinite(g))
+        if len(band):
+            i = band[np.argmin(g[band])]
+            out.append((float(g[i]), Fs[i]))
+    out.sort(key=lambda x: x[0])
+    for i in np.argsort(g):
         if not np.isfinite(g[i]) or len(out) >= keep:
             break
         if all(np.linalg.norm(Fs[i] - f) > 1e-3 * (1 + np.linalg.norm(f)) for _, f in out):

@@ -1,0 +1,102 @@
+"""``jaxdelay design SYSTEM --hmax H``: H∞ SOF / DOF synthesis (minimise γ, reach γ, or largest h_max)."""
+from __future__ import annotations
+
+import click
+
+from ._common import check_writable, emit_json, nonneg_float, positive_float
+
+
+def _progress(enabled: bool):
+    if not enabled:
+        return None
+
+    def cb(e):
+        lam = "" if e.get("lambda") is None else f"  λ = {e['lambda']:.6g}"
+        g = "" if e.get("gamma") is None else f"  γ = {e['gamma']:.6g}"
+        click.echo(f"  [{e.get('phase', '')}] iteration {e.get('iteration')}{g}{lam}", err=True)
+    return cb
+
+
+@click.command("design")
+@click.argument("system")
+@click.option("--hmax", "h_max", type=float, default=None, callback=positive_float("--hmax"),
+              help="Delay bound h_max > 0 (with --largest-hmax: a starting bracket, optional).")
+@click.option("--d", "d", type=float, default=None, callback=nonneg_float("--d"),
+              help="Delay-rate bound ḣ ≤ d: Theorem 1 (2 for DOF). Absent: Corollary 1 (2), any delay rate.")
+@click.option("--controller", type=click.Choice(["sof", "dof"]), default="sof", show_default=True, help="Static or dynamic output feedback.")
+@click.option("--nc", type=int, default=None, help="DOF controller order (default: the plant order n).")
+@click.option("--gamma", type=float, default=None, callback=positive_float("--gamma"),
+              help="Look for any controller with certified γ ≤ GAMMA (default: minimise γ).")
+@click.option("--largest-hmax", is_flag=True, help="With --gamma: the largest h_max at which γ ≤ GAMMA is certified.")
+@click.option("--method", type=click.Choice(["default", "paper"]), default="default", show_default=True,
+              help="default: screened starts + monotone convex-overbounding descent; paper: the paper's Algorithm 1.")
+@click.option("--max-iter", type=int, default=None, help="Iteration limit (default 60; Algorithm 1: k_max = 3000).")
+@click.option("--gain-bound", type=float, default=None, callback=positive_float("--gain-bound"), help="Bound α on the gain.")
+@click.option("--gain-bound-kind", type=click.Choice(["spectral", "trace"]), default="spectral", show_default=True,
+              help="spectral: F'F < αI; trace: trace(F'F) < α (the paper's eq. 28).")
+@click.option("--decay", type=float, default=None, callback=nonneg_float("--decay"), help="Decay-rate shift σ ≥ 0 (eq. 29).")
+@click.option("--out", "out", default=None, help="Write the verified certificate (JSON) here (atomically).")
+@click.option("--quiet", is_flag=True, help="No progress lines on stderr.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (keys certified, gamma, iterations, controller, ...).")
+def command(system, h_max, d, controller, nc, gamma, largest_hmax, method, max_iter, gain_bound, gain_bound_kind, decay, out,
+            quiet, as_json):
+    """Design an H∞ output-feedback controller for SYSTEM (Parlakci 2023, Theorems 1–2, Corollaries 1–2).
+
+    Without --gamma it minimises the certified γ at (h_max, d); with --gamma it stops at the first
+    controller reaching it; with --gamma --largest-hmax it finds the largest h_max certified at γ.
+    Every reported certificate passed the independent exact verifier. Progress (iteration, γ, λ)
+    goes to stderr. Exit 0 when certified, 1 when not.
+    """
+    from .._system import load_system
+    from ..certificate import save_certificate
+    from ..errors import InputError
+    from ..synthesis import design, design_max_h
+
+    out_p = check_writable(out)
+    sys_ = load_system(system)
+    if controller == "dof":
+        nc = sys_.n if nc is None else nc
+        if nc < 1:
+            raise InputError(f"must be an integer >= 1, got {nc}", field="--nc")
+    elif nc is not None:
+        raise InputError("--nc is only for --controller dof", field="--nc")
+    if max_iter is not None and max_iter < 1:
+        raise InputError(f"must be >= 1, got {max_iter}", field="--max-iter")
+    kw = dict(controller=controller, nc=nc, method=method, max_iter=max_iter, gain_bound=gain_bound,
+              gain_bound_kind=gain_bound_kind, decay=decay, progress=_progress(not quiet))
+    if largest_hmax:
+        if gamma is None:
+            raise InputError("--largest-hmax needs --gamma", field="--largest-hmax")
+        r = design_max_h(sys_, gamma, d, h_start=h_max, **kw)
+    else:
+        if h_max is None:
+            raise InputError("is required (or use --gamma G --largest-hmax)", field="--hmax")
+        r = design(sys_, h_max, d, gamma=gamma, **kw)
+    payload = r.to_dict()
+    cert = r.certificate if r.certified else None
+    if r.certified:
+        where = f"h_max = {r.h_max:.6g}" + ("" if r.d is None else f", d = {r.d:g}")
+        text = (f"CERTIFIED: γ = {r.gamma:.6g} at {where} ({r.condition}, {r.controller['kind'].upper()}, method {r.method}, "
+                f"{r.iterations} iterations, {r.wall_time:.1f} s)")
+        ctrl = r.controller
+        if ctrl["kind"] == "sof":
+            text += f"\n  F = {[[float(f'{x:.6g}') for x in row] for row in ctrl['F'].tolist()]}"
+        else:
+            for k in ("Ac", "Bc", "Cc", "Dc"):
+                text += f"\n  {k} = {[[float(f'{x:.6g}') for x in row] for row in (ctrl[k].tolist() if hasattr(ctrl[k], 'tolist') else ctrl[k])]}"
+    else:
+        text = f"NOT CERTIFIED ({r.status}, {r.iterations} iterations, {r.wall_time:.1f} s)" + "".join(f"\n  reason: {x}" for x in r.reasons)
+    for n in r.notes:
+        text += f"\n  note: {n}"
+    if out_p is not None and cert is not None:
+        save_certificate(cert, out_p)
+        payload["out"] = str(out_p)
+        text += f"\n  certificate written to {out_p}"
+    elif out_p is not None:
+        text += "\n  no certificate written (nothing was certified)"
+    if as_json:
+        payload["log"] = r.log
+        emit_json(payload)
+    else:
+        click.echo(text)
+    return 0 if r.certified else 1

@@ -1,0 +1,37 @@
+"""``jaxdelay reproduce``: the paper's Tables 1–3, the paper's values beside ours."""
+from __future__ import annotations
+
+import click
+
+from ._common import emit_json
+
+
+@click.command("reproduce")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object with a list 'rows' (keys example, controller, condition, paper_gamma, paper_h_max, "
+                   "paper_iterations, gamma, h_max, iterations, certified, lower_bound).")
+@click.option("--example", type=click.Choice(["1", "2", "3"]), multiple=True, help="Only these examples (repeatable).")
+@click.option("--controller", type=click.Choice(["sof", "dof"]), multiple=True, help="Only these controllers (repeatable).")
+@click.option("--no-max-h", is_flag=True, help="Skip the largest-h_max searches (faster).")
+@click.option("--quiet", is_flag=True, help="No progress lines on stderr.")
+def command(as_json, example, controller, no_max_h, quiet):
+    """Reproduce Parlakci (2023) Tables 1–3: for each example and SOF/DOF, our certified γ at the
+    paper's h_max, our largest certified h_max at the paper's γ, our iterations and time, and the
+    lower bound on γ from the constant-delay H∞ norm of our loop. Every γ and h_max shown was
+    verified exactly. Exit 0 when every row is certified, 1 otherwise."""
+    from ..synthesis._reproduce import PAPER_ROWS, format_table, reproduce_row
+
+    rows = [r for r in PAPER_ROWS if (not example or str(r[0]) in example) and (not controller or r[1] in controller)]
+    out = []
+    for r in rows:
+        if not quiet:
+            click.echo(f"example {r[0]} {r[1].upper()} ({r[2]}) ...", err=True)
+        out.append(reproduce_row(r, max_h=not no_max_h))
+        if not quiet:
+            o = out[-1]
+            click.echo(f"  γ = {o['gamma']}, h_max = {o['h_max']}, {o['iterations']} iterations, {o['time']:.1f} s", err=True)
+    if as_json:
+        emit_json({"rows": out})
+    else:
+        click.echo(format_table(out))
+    return 0 if all(o["certified"] for o in out) else 1

@@ -1,0 +1,71 @@
+"""The paper's Tables 1–3 (Parlakci 2023, Section 6) beside ours: six rows, three examples × SOF/DOF."""
+from __future__ import annotations
+
+import time
+
+from .._system import augment, load_system
+
+# (example, controller, condition, d, nc, paper γ, paper h_max, paper iterations) from NOTES.md
+PAPER_ROWS = (
+    (1, "sof", "theorem1", 0.5, None, 0.1001, 1.21, 2455),
+    (1, "dof", "theorem2", 0.5, 2, 0.1001, 1.35, 4125),
+    (2, "sof", "corollary1", None, None, 2.09, 0.51, 1609),
+    (2, "dof", "corollary2", None, 2, 2.09, 0.57, 11141),
+    (3, "sof", "corollary1", None, None, 2.75, 0.5, 412),
+    (3, "dof", "corollary2", None, 4, 2.75, 0.5, 291),
+)
+KEYS = ("example", "controller", "condition", "paper_gamma", "paper_h_max", "paper_iterations", "gamma", "h_max", "iterations",
+        "certified", "lower_bound")
+
+
+def reproduce_row(row, *, progress=None, max_h: bool = True) -> dict:
+    """One row: our certified γ at the paper's h_max (and its iterations, time, lower bound), and our
+    largest certified h_max at the paper's γ."""
+    from . import design, design_max_h
+    from ._start import lower_bound
+    from ..verify import verify
+
+    ex, ctrl, cond, d, nc, pg, ph, pit = row
+    system = load_system(f"paper:{ex}")
+    t0 = time.perf_counter()
+    r = design(system, ph, d, controller=ctrl, nc=nc, progress=progress)
+    t_design = time.perf_counter() - t0
+    out = dict(zip(KEYS, (ex, ctrl, cond, pg, ph, pit, None, None, r.iterations, False, None)))
+    out["time"] = t_design
+    if r.certified:
+        assert verify(system, r.certificate).certified
+        out["gamma"] = r.gamma
+        out["certified"] = True
+        plant = augment(system, nc) if ctrl == "dof" else system
+        out["lower_bound"] = lower_bound(plant, r.certificate.gain(), ph)
+        out["collapsed_to_sof"] = r.collapsed_to_sof
+    else:
+        out["reasons"] = r.reasons
+    if max_h:
+        t1 = time.perf_counter()
+        m = design_max_h(system, pg, d, controller=ctrl, nc=nc, h_start=ph, warm_start=r if r.certified else None,
+                         progress=progress)
+        out["h_max"] = m.h_max if m.certified else None
+        out["h_max_certified"] = m.certified
+        out["h_max_iterations"] = m.iterations
+        out["h_max_time"] = time.perf_counter() - t1
+        out["certified"] = out["certified"] and m.certified
+    return out
+
+
+def reproduce(rows=PAPER_ROWS, *, progress=None, max_h: bool = True) -> list[dict]:
+    return [reproduce_row(r, progress=progress, max_h=max_h) for r in rows]
+
+
+def format_table(rows: list[dict]) -> str:
+    head = ("Ex", "ctrl", "condition", "paper γ", "paper h", "paper it", "our γ @paper h", "lower bound", "our h @paper γ",
+            "our it", "time s", "certified")
+    lines = []
+    for r in rows:
+        f = lambda x, fmt: "—" if x is None else format(x, fmt)
+        lines.append((str(r["example"]), r["controller"].upper(), r["condition"], f(r["paper_gamma"], "g"), f(r["paper_h_max"], "g"),
+                      str(r["paper_iterations"]), f(r["gamma"], ".5f"), f(r["lower_bound"], ".5f"), f(r["h_max"], ".4f"),
+                      str(r["iterations"]), f(r.get("time"), ".1f"), "yes" if r["certified"] else "no"))
+    w = [max(len(h), *(len(l[i]) for l in lines)) for i, h in enumerate(head)]
+    fmt = lambda cells: "  ".join(c.rjust(w[i]) if i not in (1, 2) else c.ljust(w[i]) for i, c in enumerate(cells))
+    return "\n".join([fmt(head), fmt(["-" * x for x in w])] + [fmt(l) for l in lines])
