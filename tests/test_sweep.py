@@ -309,3 +309,25 @@ def test_real_synthesis_sweep_example2(tmp_path):
         for i_g, g in enumerate(res.gamma):
             if res.status[0, i_h, i_g] == "certified":
                 assert verify(system, dataclasses.replace(c, gamma=float(g))).certified
+
+
+def test_error_points_carry_the_message_and_are_retried(tmp_path, monkeypatch):
+    import jaxdelay.lmi.analysis as an
+    real = an.analyze
+
+    def broken(*a, **k):
+        raise RuntimeError("solver exploded")
+
+    monkeypatch.setattr(an, "analyze", broken)
+    spec = write_spec(tmp_path)
+    code, _, err = cli("sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", "1", "--no-progress", "--no-plot")
+    assert code == 1, err                                  # ran, but some points could not be decided
+    rows = read_csv(tmp_path / "o" / "points.csv")
+    errs = [r for r in rows if r["status"] == "error"]
+    assert errs and all("RuntimeError: solver exploded" in r["message"] for r in errs)
+    assert {r["status"] for r in rows} <= {"error", "infeasible"}   # the screen's proofs stand without SDPs
+    monkeypatch.setattr(an, "analyze", real)
+    code, _, err = cli("sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", "1", "--no-progress", "--no-plot")
+    assert code == 0, err
+    rows = read_csv(tmp_path / "o" / "points.csv")
+    assert "error" not in {r["status"] for r in rows} and "certified" in {r["status"] for r in rows}

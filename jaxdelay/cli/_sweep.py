@@ -28,8 +28,9 @@ def command(spec, out, workers, scheduler, no_plot, progress, as_json):
 
     The grid is screened with JAX first; SDPs are spent only where the answer is open, one per
     (h_max, d) column (feasibility is monotone in γ). With a gain in the spec every column is one
-    SDP for that controller; without, every column is one design (jaxdelay.synthesis.design)
-    warm-started from its neighbour along h_max. Every finished column is written to
+    SDP for that controller. Without, every column is one design (jaxdelay.synthesis.design): the
+    smallest h_max of each d is designed from scratch, the larger ones continue from the
+    neighbouring certified controller, split among the workers. Every finished column is written to
     DIR/results.sqlite at once; rerunning resumes (points with status error are retried).
     Exit 0 when the sweep finished, 1 when some points ended in error, 2 on bad input.
     """
