@@ -37,75 +37,95 @@ def _is_per_step(M, steps, w_ndim):
     return M.ndim >= w_ndim + 1 and M.shape[-3] == steps
 
 
-def _read(buf, k, tau_steps, x_k, x_next, L):
-    """x at time τ = tau_steps·dt: 0 before t = 0, interpolated in the ring buffer, or between
-    x_k and x_next (the predictor) beyond t_k."""
+def _read(buf, k, tau_steps, x_k, x_next, L, cols):
+    """x at the times τ = tau_steps·dt (one per trajectory, shape (b,)): 0 before t = 0, linear
+    interpolation in the ring buffer (L, b, n), or between x_k and x_next (the predictor) beyond t_k."""
     kf = k.astype(tau_steps.dtype)
     tau = jnp.clip(tau_steps, jnp.maximum(kf - (L - 2), 0.0), kf + 1.0)
     j0 = jnp.minimum(jnp.floor(tau), kf)
-    frac = tau - j0                      # in [0, 1]; 1 only at τ = t_{k+1}
+    frac = (tau - j0)[:, None]           # in [0, 1]; 1 only at τ = t_{k+1}
     j0 = j0.astype(jnp.int32)
-    x0 = jnp.where(j0 == k, x_k, buf[j0 % L])
-    x1 = jnp.where(j0 + 1 > k, x_next, buf[(j0 + 1) % L])
-    x1 = jnp.where(j0 == k, x_next, x1)
+    at_k = (j0 == k)[:, None]
+    i0 = j0 % L
+    i1 = jnp.where(i0 + 1 == L, 0, i0 + 1)
+    x0 = jnp.where(at_k, x_k, buf[i0, cols])
+    x1 = jnp.where(at_k, x_next, buf[i1, cols])
     out = x0 + frac * (x1 - x0)
-    return jnp.where(tau_steps <= 0.0, jnp.zeros_like(out), out)
+    return jnp.where((tau_steps <= 0.0)[:, None], jnp.zeros_like(out), out)
 
 
-def _sim_one(A, Ah, B, C, D, h, w, dt, L, per_step, save_x):
-    """One trajectory; matrices per step (steps, ., .) where per_step[i] else constant."""
-    steps = w.shape[0]
-    n = (A.shape[-1])
+def _mv(M, v):
+    # unrolled multiply-adds over the (few) columns, not a dot or a reduction over a tiny axis:
+    # XLA's CPU backend fuses these across the batch and vectorises them
+    if M.shape[-1] > 8:
+        return jnp.einsum("...ij,...j->...i", M, v)
+    out = M[..., :, 0] * v[..., 0, None]
+    for j in range(1, M.shape[-1]):
+        out = out + M[..., :, j] * v[..., j, None]
+    return out
+
+
+def _sim_flat(mats, per_step, h, w, dt, L, save_x):
+    """All trajectories at once, time-major. mats[i]: (b, rows, cols), or (steps, b, rows, cols)
+    where per_step[i]; h (steps, b); w (steps, b, q). Returns z (steps, b, r), x or None."""
+    steps, nb, _ = w.shape
+    n = mats[0].shape[-1]
     fdt = w.dtype
-    mats = (A, Ah, B, C, D)
+    nxt = lambda a: jnp.concatenate([a[1:], a[-1:]], axis=0)
+    xs = {"k": jnp.arange(steps, dtype=jnp.int32), "h1": nxt(h) / dt, "w": w, "w1": nxt(w)}
+    for i, ps in enumerate(per_step):
+        if ps:
+            xs[f"m{i}"] = mats[i]
+            xs[f"n{i}"] = nxt(mats[i])
 
-    def at(i, k):
-        M = mats[i]
-        return M[jnp.minimum(k, steps - 1)] if per_step[i] else M
+    cols = jnp.arange(nb)
 
-    def rhs(k, x, xd, wk):
-        return at(0, k) @ x + at(1, k) @ xd + at(2, k) @ wk
-
-    def step(carry, k):
-        x, buf = carry
-        wk = w[k]
-        wk1 = w[jnp.minimum(k + 1, steps - 1)]
-        hk = h[k] / dt
-        hk1 = h[jnp.minimum(k + 1, steps - 1)] / dt
+    def step(carry, xk):
+        # xd1: x(t_k − h_k), carried from the previous step: it is the time that step's second
+        # stage read (t_{k+1} − h_{k+1} there), so one buffer read per step suffices.
+        x, buf, xd1 = carry
+        k = xk["k"]
+        cur = [xk[f"m{i}"] if ps else mats[i] for i, ps in enumerate(per_step)]
+        new = [xk[f"n{i}"] if ps else mats[i] for i, ps in enumerate(per_step)]
         kf = k.astype(fdt)
-        xd1 = _read(buf, k, kf - hk, x, x, L)
-        f1 = rhs(k, x, xd1, wk)
+        f1 = _mv(cur[0], x) + _mv(cur[1], xd1) + _mv(cur[2], xk["w"])
         xp = x + dt * f1
-        xd2 = _read(buf, k, kf + 1.0 - hk1, x, xp, L)
-        f2 = rhs(k + 1, xp, xd2, wk1)
-        xn = x + 0.5 * dt * (f1 + f2)
-        z = at(3, k) @ x + at(4, k) @ wk
+        tau2 = kf + 1.0 - xk["h1"]
+        xd2 = _read(buf, k, tau2, x, xp, L, cols)
+        f2 = _mv(new[0], xp) + _mv(new[1], xd2) + _mv(new[2], xk["w1"])
+        xn = x + (0.5 * dt) * (f1 + f2)
+        z = _mv(cur[3], x) + _mv(cur[4], xk["w"])
         buf = jax.lax.dynamic_update_index_in_dim(buf, xn, (k + 1) % L, 0)
-        return (xn, buf), ((z, x) if save_x else (z,))
+        # next step's first-stage value: the same read, but with x_{k+1} in place of the predictor
+        # where the delayed time falls inside this step (h < dt)
+        fr = jnp.clip(tau2 - kf, 0.0, 1.0)[:, None]
+        inside = ((tau2 > kf) & (tau2 > 0.0))[:, None]
+        xd1n = jnp.where(inside, x + fr * (xn - x), xd2)
+        return (xn, buf, xd1n), ((z, x) if save_x else (z,))
 
-    x0 = jnp.zeros((n,), fdt)
-    buf = jnp.zeros((L, n), fdt)
-    _, out = jax.lax.scan(step, (x0, buf), jnp.arange(steps, dtype=jnp.int32))
-    z = out[0]
-    x = out[1] if save_x else None
-    return z, x
+    x0 = jnp.zeros((nb, n), fdt)
+    buf = jnp.zeros((L, nb, n), fdt)
+    _, out = jax.lax.scan(step, (x0, buf, x0), xs)
+    return out[0], (out[1] if save_x else None)
 
 
 @partial(jax.jit, static_argnames=("L", "per_step", "save_x", "batch"))
 def _simulate_batched(A, Ah, B, C, D, h, w, dt, L, per_step, save_x, batch):
     nb = int(np.prod(batch)) if batch else 1
-    mats = (A, Ah, B, C, D)
-    core = [3 if ps else 2 for ps in per_step]
-    flat = [jnp.broadcast_to(M, batch + M.shape[M.ndim - c:]).reshape((nb,) + M.shape[M.ndim - c:]) for M, c in zip(mats, core)]
     steps = w.shape[-2]
-    hf = jnp.broadcast_to(h, batch + (steps,)).reshape(nb, steps)
+    flat = []
+    for M, ps in zip((A, Ah, B, C, D), per_step):
+        core = M.shape[M.ndim - (3 if ps else 2):]
+        M = jnp.broadcast_to(M, batch + core).reshape((nb,) + core)
+        flat.append(jnp.moveaxis(M, 1, 0) if ps else M)          # per step: time-major
+    hf = jnp.broadcast_to(h, batch + (steps,)).reshape(nb, steps).T
     wf = jnp.broadcast_to(w, batch + w.shape[-2:]).reshape((nb,) + w.shape[-2:])
-    fn = lambda a, ah, b, c, d, hh, ww: _sim_one(a, ah, b, c, d, hh, ww, dt, L, per_step, save_x)
-    z, x = jax.vmap(fn)(*flat, hf, wf)
+    z, x = _sim_flat(flat, per_step, hf, jnp.moveaxis(wf, 1, 0), dt, L, save_x)
+    z = jnp.moveaxis(z, 0, 1)
     ez = dt * jnp.sum(z * z, axis=(-2, -1))
     ew = dt * jnp.sum(wf * wf, axis=(-2, -1))
     z = z.reshape(batch + z.shape[1:])
-    x = None if x is None else x.reshape(batch + x.shape[1:])
+    x = None if x is None else jnp.moveaxis(x, 0, 1).reshape(batch + x.shape[2:][:0] + (steps, x.shape[-1]))
     return SimulationResult(z, x, ez.reshape(batch), ew.reshape(batch))
 
 
