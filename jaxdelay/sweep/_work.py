@@ -149,9 +149,10 @@ def _continue(system, controller, nc, h_max, d, start, kw):
         dof = controller == "dof"
         plant = augment(system, int(nc)) if dof else system
         t0 = time.perf_counter()
-        r = sd._design_sof(system, plant, dof, h_max, d, None, kw.get("max_iter"), kw.get("gain_bound"),
-                           kw.get("gain_bound_kind", "spectral"), kw.get("decay"), None, None, kw.get("seed", 0),
-                           kw.get("starts", 3), start_cert=start)
+        r = sd._design_sof(system=system, plant=plant, dof=dof, h_max=h_max, d=d, gamma=None, max_iter=kw.get("max_iter"),
+                           gain_bound=kw.get("gain_bound"), gain_bound_kind=kw.get("gain_bound_kind", "spectral"),
+                           decay=kw.get("decay"), warm_F=None, progress=None, seed=kw.get("seed", 0),
+                           starts=kw.get("starts", 3), start_cert=start)
         r.wall_time = time.perf_counter() - t0
         r.notes.append("continued from the neighbouring h_max's controller (no random start search)")
         return r
