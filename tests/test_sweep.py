@@ -331,3 +331,15 @@ def test_error_points_carry_the_message_and_are_retried(tmp_path, monkeypatch):
     assert code == 0, err
     rows = read_csv(tmp_path / "o" / "points.csv")
     assert "error" not in {r["status"] for r in rows} and "certified" in {r["status"] for r in rows}
+
+
+def test_second_sweep_in_the_same_folder_is_refused(tmp_path):
+    from jaxdelay.sweep._run import _lock
+    out = tmp_path / "o"
+    out.mkdir()
+    held = _lock(out)
+    try:
+        code, _, err = cli("sweep", str(write_spec(tmp_path)), "--out", str(out), "--workers", "1", "--no-progress")
+        assert code == 2 and "another jaxdelay sweep is running" in err, err
+    finally:
+        held.close()

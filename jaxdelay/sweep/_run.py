@@ -81,11 +81,28 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None, s
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise InputError(f"cannot create the output folder ({e.strerror})", str(out), "--out") from None
-    store = Store(out, spec.digest(), spec.to_json())
+    lock = _lock(out)
     try:
-        return _run(spec, store, out, workers, scheduler, progress, plot, t0, make_executor)
+        store = Store(out, spec.digest(), spec.to_json())
+        try:
+            return _run(spec, store, out, workers, scheduler, progress, plot, t0, make_executor)
+        finally:
+            store.close()
     finally:
-        store.close()
+        lock.close()
+
+
+def _lock(out: Path):
+    """One sweep per folder at a time (an OS lock: a killed sweep releases it)."""
+    import fcntl
+    f = open(out / ".lock", "w")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.close()
+        raise InputError("another jaxdelay sweep is running in this folder; wait for it or use another --out",
+                         str(out), "--out") from None
+    return f
 
 
 def _run(spec, store, out, workers, scheduler, progress, plot, t0, make_executor):
