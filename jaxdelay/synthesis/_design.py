@@ -61,6 +61,15 @@ def _within_bound(F, gain_bound, kind):
     return v < gain_bound
 
 
+def _into_bound(F, gain_bound, kind):
+    """Scale a gain into the gain bound (90 % of it) if it lies outside."""
+    if gain_bound is None or _within_bound(F, gain_bound, kind):
+        return F
+    F = np.asarray(F, float)
+    v = np.linalg.norm(F, 2) ** 2 if kind == "spectral" else float(np.sum(F * F))
+    return F * math.sqrt(0.9 * gain_bound / v)
+
+
 def _warm_gain(warm_start, dof, nc):
     if warm_start is None:
         return None
@@ -153,6 +162,7 @@ def _design_sof(system, plant, dof, h_max, d, gamma, max_iter, gain_bound, gain_
     if start_cert is None and not (candidates and gamma is not None and candidates[0][0].gamma <= gamma):
         screened = search_start(plant, h_max, keep=max(starts, 1) + 2, seed=seed,
                                 around=None if warm_F is None else warm_F)
+        screened = [(lb, _into_bound(F, gain_bound, gain_bound_kind)) for lb, F in screened]
         for lb, F in screened:
             if not _within_bound(F, gain_bound, gain_bound_kind):
                 continue
@@ -282,9 +292,11 @@ def _embed_sof(system, sof_cert: Certificate, nc: int):
 
 def _design_dof(system, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start, progress, seed, starts):
     t0 = time.perf_counter()
+    warm_sof = _warm_gain(warm_start, False, None)
+    if warm_sof is None:
+        warm_sof = _sof_part(warm_start, system)
     sof = _design_sof(system, system, False, h_max, d, None if gamma is None else gamma, max_iter, gain_bound,
-                      gain_bound_kind, decay, _warm_gain(warm_start, False, None) or _sof_part(warm_start, system),
-                      progress, seed, starts)
+                      gain_bound_kind, decay, warm_sof, progress, seed, starts)
     plant = augment(system, nc)
     cond = condition_name(True, d is not None)
     start = _embed_sof(system, sof.certificate, nc) if sof.certificate is not None else None

@@ -1,0 +1,158 @@
+"""Synthesis: the descent's algebra, Algorithm 1's steps, monotone γ, DOF ≥ SOF, verified results.
+
+References are independent computations: the remainder identity is checked against omega()
+itself at random points; certificates against the exact verifier; the certified γ against the
+constant-delay H∞ norm of the frozen vertex loops (jaxdelay.hinf_norm, a lower bound).
+"""
+import numpy as np
+import pytest
+
+from jaxdelay import augment, closed_loop, hinf_norm, load_system
+from jaxdelay.errors import InputError
+from jaxdelay.lmi.conditions import NUMPY, omega
+from jaxdelay.synthesis import design, design_max_h
+from jaxdelay.synthesis._steps import remainder_factors
+from jaxdelay.verify import verify
+
+
+@pytest.fixture(scope="module")
+def ex2():
+    return load_system("paper:2")
+
+
+def _rand_spd(rng, n):
+    M = rng.standard_normal((n, n))
+    return M @ M.T + n * np.eye(n)
+
+
+@pytest.mark.parametrize("spec,rate", [("paper:1", True), ("paper:3", False)])
+def test_remainder_identity_matches_omega(spec, rate):
+    """Ω(X,F) = Ω(X,F₀) + Ω(X₀,F) − Ω(X₀,F₀) + a'b + b'a: the linearisation and its remainder
+    (what the convex overbound bounds) reproduce omega() exactly, to 1e-10 relative."""
+    s = load_system(spec)
+    rng = np.random.default_rng(1)
+    n, q, r = s.n, s.q, s.r
+    X = [_rand_spd(rng, n) for _ in range(4)]
+    X0 = [_rand_spd(rng, n) for _ in range(4)]
+    F, F0 = rng.standard_normal((s.m, s.p)), rng.standard_normal((s.m, s.p))
+    h, g2, d = 0.7, 2.3, (0.4 if rate else None)
+    for i in range(s.n_vertices):
+        v = s.vertex(i)
+        P, Q, R, S = X
+        P0, Q0, R0, S0 = X0
+        Qx, Q0x = (Q, Q0) if rate else (None, None)
+        full = omega(v, F, P, Qx, R, S, h, g2, d, ops=NUMPY)
+        lin = (omega(v, F0, P, Qx, R, S, h, g2, d, ops=NUMPY) + omega(v, F, P0, Q0x, R0, S0, h, g2, d, ops=NUMPY)
+               - omega(v, F0, P0, Q0x, R0, S0, h, g2, d, ops=NUMPY))
+        a, b = remainder_factors(v, P - P0, S - S0, F - F0, n, q, r)
+        rem = a.T @ b + b.T @ a
+        assert np.allclose(full, lin + rem, rtol=1e-10, atol=1e-10 * np.abs(full).max())
+        # and the overbound dominates the remainder for any τ > 0
+        for tau in (0.1, 1.0, 10.0):
+            gap = tau * a.T @ a + b.T @ b / tau - rem
+            assert np.linalg.eigvalsh(0.5 * (gap + gap.T))[0] >= -1e-9 * np.abs(gap).max()
+
+
+def _vertex_hinf(system, F, h):
+    """max over vertices of the constant-delay H∞ norm of the frozen loop (independent lower bound)."""
+    out = 0.0
+    for i in range(system.n_vertices):
+        cl = closed_loop(system.vertex(i), F)
+        out = max(out, float(hinf_norm(cl.A, cl.Ah, cl.B, cl.C, cl.D, h)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def sof2(ex2):
+    return design(ex2, 0.3, None, max_iter=20, starts=2)
+
+
+def test_default_sof_certified_monotone_and_above_hinf(ex2, sof2):
+    r = sof2
+    assert r.certified and r.status == "certified" and r.method == "default"
+    rep = verify(ex2, r.certificate)
+    assert rep.certified, rep.reasons
+    assert r.certificate.gamma == pytest.approx(r.gamma)
+    hist = np.array(r.gamma_history)
+    assert len(hist) >= 2 and np.all(np.diff(hist) <= 1e-12 * hist[:-1])  # never rises
+    assert r.gamma <= hist[0] * (1 + 1e-9)
+    F = r.certificate.gain()
+    for h in (0.0, 0.15, 0.3):
+        assert _vertex_hinf(ex2, F, h) <= r.gamma * (1 + 1e-6)
+    # the paper's Example 2 SOF claim is γ = 2.09 at h_max = 0.51; at 0.3 we must do at least as well
+    assert r.gamma < 2.09
+
+
+def test_dof_never_worse_than_its_sof(ex2, sof2):
+    r = design(ex2, 0.3, None, controller="dof", nc=1, max_iter=6, warm_start=sof2, starts=1)
+    assert r.certified
+    assert verify(ex2, r.certificate).certified
+    assert r.certificate.is_dof and r.controller["nc"] == 1
+    assert r.gamma <= r.extra["sof_gamma"] * (1 + 1e-9)
+    assert r.collapsed_to_sof in (True, False)
+    # the designed DOF loop's constant-delay H∞ norm never exceeds its certificate
+    plant = augment(ex2, 1)
+    F = r.certificate.gain()
+    for h in (0.0, 0.3):
+        assert _vertex_hinf(plant, F, h) <= r.gamma * (1 + 1e-6)
+
+
+def test_gamma_target_and_gain_bound(ex2, sof2):
+    target = sof2.gamma * 1.05
+    r = design(ex2, 0.3, None, gamma=target, warm_start=sof2)
+    assert r.certified and r.gamma <= target and verify(ex2, r.certificate).certified
+    # a gain bound is respected by the result (spectral form F'F < αI)
+    alpha = 4.0
+    rb = design(ex2, 0.3, None, gain_bound=alpha, max_iter=6, starts=1)
+    if rb.certified:
+        assert np.linalg.norm(rb.certificate.gain(), 2) ** 2 < alpha
+        assert verify(ex2, rb.certificate).certified
+
+
+def test_design_max_h(ex2, sof2):
+    g = sof2.gamma * 1.02
+    r = design_max_h(ex2, g, None, h_start=0.3, rtol=0.05, warm_start=sof2, max_iter=6, starts=1)
+    assert r.certified and r.h_max >= 0.3 and r.gamma <= g
+    assert verify(ex2, r.certificate).certified
+    assert r.certificate.h_max == pytest.approx(r.h_max)
+
+
+def test_paper_algorithm1_small_case(ex2):
+    """Algorithm 1 at a loose γ: k = 1 starts from F₀ = 0 and λ₀ = 10⁴; λ_k is finite every round; it
+    stops at the first k with λ_k ≤ −λ* = 0 (all earlier λ > 0); the result verifies; the gain bound holds."""
+    alpha = 1e4
+    for kind in ("spectral", "trace"):
+        r = design(ex2, 0.2, None, gamma=4.0, method="paper", max_iter=200, gain_bound=alpha, gain_bound_kind=kind)
+        assert r.method == "paper"
+        lams = [e["lambda"] for e in r.log]
+        assert r.certified, r.reasons
+        assert lams[-1] <= 0 and all(l > 0 for l in lams[:-1])
+        assert r.iterations == len(lams) == r.log[-1]["k"]
+        assert verify(ex2, r.certificate).certified and r.gamma == pytest.approx(4.0)
+        F = r.certificate.gain()
+        bound = np.linalg.norm(F, 2) ** 2 if kind == "spectral" else np.sum(F * F)
+        assert bound < alpha * (1 + 1e-6)
+    # a γ below the feedthrough lower bound (D_zw = [1, 1]': ‖D‖ = √2) cannot be reached
+    bad = design(ex2, 0.2, None, gamma=1.0, method="paper", max_iter=15)
+    assert not bad.certified and bad.reasons
+
+
+def test_paper_step_k1_uses_F0_zero_lambda0():
+    """Step 2 at k = 1 is Σ(F₀ = 0, λ₀ = 10⁴): with the huge shift it is feasible even for an unstable
+    open loop, and Step 3 then returns λ₁ far below λ₀."""
+    from jaxdelay.synthesis._paper import LAMBDA0, algorithm1
+    s = load_system("paper:3")  # open loop not asymptotically stable
+    cert, log, k, reason = algorithm1(s, s, False, 0.5, None, 3.0, k_max=1)
+    assert log[0]["k"] == 1 and log[0]["step2"] == "optimal"
+    assert log[0]["lambda"] < LAMBDA0 / 2
+
+
+def test_input_errors(ex2):
+    with pytest.raises(InputError):
+        design(ex2, -1.0)
+    with pytest.raises(InputError):
+        design(ex2, 0.3, controller="dof")
+    with pytest.raises(InputError):
+        design(ex2, 0.3, gain_bound_kind="frobenius")
+    with pytest.raises(InputError):
+        design(ex2, 0.3, method="magic")
