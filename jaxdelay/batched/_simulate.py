@@ -109,24 +109,42 @@ def _sim_flat(mats, per_step, h, w, dt, L, save_x):
     return out[0], (out[1] if save_x else None)
 
 
+CHUNK = 1024   # trajectories per scan: keeps each step's working set in the CPU caches
+
+
 @partial(jax.jit, static_argnames=("L", "per_step", "save_x", "batch"))
 def _simulate_batched(A, Ah, B, C, D, h, w, dt, L, per_step, save_x, batch):
     nb = int(np.prod(batch)) if batch else 1
     steps = w.shape[-2]
-    flat = []
-    for M, ps in zip((A, Ah, B, C, D), per_step):
-        core = M.shape[M.ndim - (3 if ps else 2):]
+    chunk = min(nb, CHUNK)
+    nc = -(-nb // chunk)
+    pad = nc * chunk - nb
+
+    def flat(M, core):
         M = jnp.broadcast_to(M, batch + core).reshape((nb,) + core)
-        flat.append(jnp.moveaxis(M, 1, 0) if ps else M)          # per step: time-major
-    hf = jnp.broadcast_to(h, batch + (steps,)).reshape(nb, steps).T
-    wf = jnp.broadcast_to(w, batch + w.shape[-2:]).reshape((nb,) + w.shape[-2:])
-    z, x = _sim_flat(flat, per_step, hf, jnp.moveaxis(wf, 1, 0), dt, L, save_x)
-    z = jnp.moveaxis(z, 0, 1)
+        if pad:
+            M = jnp.concatenate([M, jnp.zeros((pad,) + core, M.dtype)], axis=0)
+        return M.reshape((nc, chunk) + core)
+
+    mats = [flat(M, M.shape[M.ndim - (3 if ps else 2):]) for M, ps in zip((A, Ah, B, C, D), per_step)]
+    hf = flat(h, (steps,))
+    wf = flat(w, w.shape[-2:])
+
+    def one_chunk(args):
+        mats, hc, wc = args
+        mats = [jnp.moveaxis(M, 1, 0) if ps else M for M, ps in zip(mats, per_step)]   # per step: time-major
+        z, x = _sim_flat(mats, per_step, hc.T, jnp.moveaxis(wc, 1, 0), dt, L, save_x)
+        z = jnp.moveaxis(z, 0, 1)
+        return (z, jnp.moveaxis(x, 0, 1)) if save_x else (z,)
+
+    out = jax.lax.map(one_chunk, (mats, hf, wf))
+    unflat = lambda a: a.reshape((nc * chunk,) + a.shape[2:])[:nb].reshape(batch + a.shape[2:])
+    z = unflat(out[0])
+    x = unflat(out[1]) if save_x else None
+    wb = jnp.broadcast_to(w, batch + w.shape[-2:])
     ez = dt * jnp.sum(z * z, axis=(-2, -1))
-    ew = dt * jnp.sum(wf * wf, axis=(-2, -1))
-    z = z.reshape(batch + z.shape[1:])
-    x = None if x is None else jnp.moveaxis(x, 0, 1).reshape(batch + x.shape[2:][:0] + (steps, x.shape[-1]))
-    return SimulationResult(z, x, ez.reshape(batch), ew.reshape(batch))
+    ew = dt * jnp.sum(wb * wb, axis=(-2, -1))
+    return SimulationResult(z, x, ez, ew)
 
 
 def simulate(A, Ah, B, C, D, h, w, dt, *, h_max=None, save_x: bool = True) -> SimulationResult:
