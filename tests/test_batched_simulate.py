@@ -152,3 +152,20 @@ def test_dtypes():
     r64 = simulate(A0, AH, B, C, D, 0.3, w32.astype(np.float64), dt)
     assert r64.z.dtype == jnp.float64
     assert rel_l2(np.asarray(r.z, np.float64), np.asarray(r64.z)) < 1e-5
+
+
+def test_memory_is_not_steps_times_history():
+    # reverse mode (used by the adversarial power iteration) keeps per-step residuals of the size of
+    # the state/outputs, never the history buffer per step
+    steps, dt, hmax = 2000, 1e-3, 0.6
+    f = lambda w: simulate(A0, AH, B, C, D, np.full(steps, hmax), w, dt, h_max=hmax, save_x=False).energy_z
+    _, vjp = jax.vjp(f, jnp.ones((steps, 1)))
+    residual = sum(x.size for x in jax.tree_util.tree_leaves(vjp) if hasattr(x, "size"))
+    L = int(np.ceil(hmax / dt)) + 2
+    assert residual < 40 * steps            # a few per-step vectors of length n, r, q
+    assert residual < steps * L * 2 / 50    # far below steps × history
+    # forward: XLA's temporary buffers are the ring buffer and the outputs, not steps × L
+    comp = jax.jit(f).lower(jnp.ones((steps, 1))).compile()
+    mem = comp.memory_analysis()
+    if mem is not None and getattr(mem, "temp_size_in_bytes", None) is not None:
+        assert mem.temp_size_in_bytes < 8 * steps * L * 2 / 20

@@ -177,8 +177,10 @@ def simulate(A, Ah, B, C, D, h, w, dt, *, h_max=None, save_x: bool = True) -> Si
     O(dt²) on smooth inputs (relative L2 error ~1e-6 at dt = 1e-3 in float64). Jumps of w, h(t)
     or of the matrices cost one order locally, as for any fixed-step scheme. Float32 is adequate
     for plotting (relative error ~1e-5) but the delayed-time arithmetic k − h/dt loses digits past
-    ~10⁶ steps. Memory is O(L·n) per trajectory plus the saved outputs.
-    ``jax.grad`` works (the result is linear in w; reverse mode stores per-step outputs only).
+    ~10⁶ steps. Memory: the saved outputs plus one ring buffer of L·n per trajectory for a chunk
+    of 1024 trajectories at a time (chunks run one after another under ``lax.map``).
+    ``jax.grad`` works; reverse mode keeps a few per-step vectors of the state's size (indices,
+    weights, outputs), never the history per step (tested).
     """
     w = jnp.asarray(w)
     dt_f = float_dtype(A, Ah, B, C, D, h, w)
