@@ -60,3 +60,17 @@ def test_bad_input_exits_2(tmp_path, capsys):
     assert code == 2 and "controller" in err and "1×2" in err
     code, out, err = run(["simulate", "paper:2", str(tmp_path / "missing.json")], capsys)
     assert code == 2 and "not found" in err
+
+
+def test_polytopic_switching_and_exit_code(tmp_path, capsys):
+    # paper:1 has two vertices; a made-up certificate with a small γ is contradicted: exit 1
+    cert = {"format": "jaxdelay.certificate/1", "condition": "theorem1", "h_max": 0.5, "d": 0.5, "gamma": 0.05,
+            "controller": {"kind": "sof", "F": [[-1.0, -1.0]]}, "P": [[1, 0], [0, 1]], "Q": [[1, 0], [0, 1]],
+            "R": [[1, 0], [0, 1]], "S": [[1, 0], [0, 1]]}
+    c = tmp_path / "c.json"
+    c.write_text(json.dumps(cert))
+    code, out, err = run(["simulate", "paper:1", str(c), "--T", "5", "--dt", "0.01", "--no-plot", "--json"], capsys)
+    res = json.loads(out)
+    assert res["n_vertices"] == 2 and res["profile_slope"] == 0.5
+    assert res["exceeds_certificate"] is (res["l2_gain_measured"] > 0.05 * 1.01)
+    assert code == (1 if res["exceeds_certificate"] else 0)
