@@ -27,7 +27,7 @@ def default_chain() -> list[str]:
 
 SOLVER_OPTIONS = {
     "CLARABEL": {},
-    "SCS": {"eps": 1e-9, "max_iters": 200000},
+    "SCS": {"eps": 1e-9, "max_iters": 20000},  # a last resort: more iterations rarely make its point verify
     "MOSEK": {},
 }
 

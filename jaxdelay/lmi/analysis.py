@@ -290,7 +290,7 @@ def analyze(system: System, controller, h_max: float, d: float | None = None, ga
                           solve_time, time.perf_counter() - t0, attempts, cert, report, reasons, notes)
 
 
-def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=None, eps=EPS, T=None, rounds: int = 3,
+def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=None, eps=EPS, T=None, rounds: int = 4,
                      cond_limit: float = 1e4):
     """min γ² (or feasibility at γ) for a fixed gain, re-solved in balanced coordinates when needed.
 
@@ -308,7 +308,9 @@ def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=Non
     for k in range(max(1, rounds)):
         pl = plant if T is None else transform_system(plant, T)
         prob = get_problem(pl, rate, eps)
-        status, attempts = prob.solve(F, h_max, d, chain)
+        # the full fallback chain on the first and last rounds (SCS's rough point is enough to balance
+        # from); Clarabel alone in between, where re-balancing can still help
+        status, attempts = prob.solve(F, h_max, d, chain if (chain is not None or k in (0, rounds - 1)) else ("CLARABEL",))
         all_attempts += attempts
         solver = attempts[-1].solver if attempts else None
         vals = prob.values()

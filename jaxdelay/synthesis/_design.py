@@ -92,7 +92,7 @@ def _cert_start(system, plant, F, dof, h_max, d, cond):
 def design(system: System, h_max: float, d: float | None = None, *, controller: str = "sof", nc: int | None = None,
            gamma: float | None = None, method: str = "default", max_iter: int | None = None, gain_bound: float | None = None,
            gain_bound_kind: str = "spectral", decay: float | None = None, warm_start=None, progress=None, seed: int = 0,
-           starts: int = 3) -> DesignResult:
+           starts: int = 3, explore: bool = True) -> DesignResult:
     """Design a static (SOF) or dynamic (DOF, order nc) output-feedback H∞ controller.
 
     Theorem 1 (d given: 0 < h(t) ≤ h_max, ḣ ≤ d) or Corollary 1 (d None: any delay rate) of
@@ -111,6 +111,8 @@ def design(system: System, h_max: float, d: float | None = None, *, controller: 
     decay : optional decay rate σ ≥ 0: the (1,1) block gets +σP during the design (eq. 29's shift);
         the certificate itself is of the unshifted condition.
     warm_start : a previous DesignResult or Certificate (its gain is tried first).
+    explore : when False and the warm start certifies here, descend from it only (no screen, no
+        continuation): what sweeps along h_max want.
     progress : callable receiving dicts with ``iteration, gamma, lambda, phase``.
 
     Returns
@@ -132,17 +134,17 @@ def design(system: System, h_max: float, d: float | None = None, *, controller: 
     t0 = time.perf_counter()
     if controller == "dof":
         r = _design_dof(system, h_max, d, int(nc), gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start,
-                        progress, seed, starts)
+                        progress, seed, starts, explore)
     else:
         r = _design_sof(system, system, False, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay,
-                        _warm_gain(warm_start, False, None), progress, seed, starts)
+                        _warm_gain(warm_start, False, None), progress, seed, starts, explore=explore)
     r.notes = notes + r.notes
     r.wall_time = time.perf_counter() - t0
     return r
 
 
 def _design_sof(system, plant, dof, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_F, progress,
-                seed, starts, start_cert=None):
+                seed, starts, start_cert=None, explore=True):
     """The default method on ``plant`` (the system itself, or its augmentation for DOF)."""
     t0 = time.perf_counter()
     cond = condition_name(dof, d is not None)
@@ -159,7 +161,8 @@ def _design_sof(system, plant, dof, h_max, d, gamma, max_iter, gain_bound, gain_
         if c is not None:
             candidates.append((c, "warm start"))
     screened = []
-    if start_cert is None and not (candidates and gamma is not None and candidates[0][0].gamma <= gamma):
+    if start_cert is None and not (candidates and gamma is not None and candidates[0][0].gamma <= gamma) \
+            and (explore or not candidates):
         screened = search_start(plant, h_max, keep=max(starts, 1) + 2, seed=seed,
                                 around=None if warm_F is None else warm_F)
         screened = [(lb, _into_bound(F, gain_bound, gain_bound_kind)) for lb, F in screened]
@@ -173,6 +176,10 @@ def _design_sof(system, plant, dof, h_max, d, gamma, max_iter, gain_bound, gain_
             if len(candidates) >= starts:
                 break
     start_info = {"screened": len(screened), "certified_starts": len(candidates)}
+    if not candidates and not explore:
+        return DesignResult(False, None, h_max, d, None, 0, [], "infeasible_start", time.perf_counter() - t0, None,
+                            ["no starting gain could be certified at this h_max"], "default", cond, solves, log, None, notes,
+                            start_info)
     if not candidates:
         cont = _continuation(system, plant, dof, h_max, d, cond, screened, gain_bound, gain_bound_kind, decay, progress)
         if cont is None:
@@ -290,17 +297,24 @@ def _embed_sof(system, sof_cert: Certificate, nc: int):
     return None
 
 
-def _design_dof(system, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start, progress, seed, starts):
+def _design_dof(system, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start, progress, seed, starts,
+                explore=True):
     t0 = time.perf_counter()
+    warm_F = _warm_gain(warm_start, True, nc)
+    if not explore and warm_F is not None:
+        # along a sweep: continue from the neighbour's DOF controller only
+        r = _design_sof(system, augment(system, nc), True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay,
+                        warm_F, progress, seed, starts, explore=False)
+        r.wall_time = time.perf_counter() - t0
+        return r
     warm_sof = _warm_gain(warm_start, False, None)
     if warm_sof is None:
         warm_sof = _sof_part(warm_start, system)
     sof = _design_sof(system, system, False, h_max, d, None if gamma is None else gamma, max_iter, gain_bound,
-                      gain_bound_kind, decay, warm_sof, progress, seed, starts)
+                      gain_bound_kind, decay, warm_sof, progress, seed, starts, explore=explore)
     plant = augment(system, nc)
     cond = condition_name(True, d is not None)
     start = _embed_sof(system, sof.certificate, nc) if sof.certificate is not None else None
-    warm_F = _warm_gain(warm_start, True, nc)
     if start is None and warm_F is None:
         r = _design_sof(system, plant, True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, None,
                         progress, seed, starts)
@@ -308,6 +322,13 @@ def _design_dof(system, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_ki
     else:
         r = _design_sof(system, plant, True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_F,
                         progress, seed, starts, start_cert=start)
+    if start is not None and (not r.certified or r.gamma > start.gamma):
+        # never worse than the SOF it started from: fall back to the exact embedding
+        r.certified, r.gamma, r.certificate, r.controller, r.status = True, start.gamma, start, start.controller, "certified"
+        r.collapsed_to_sof, r.reasons = True, []
+        if gamma is not None and start.gamma > gamma * (1 + 1e-9):
+            r.certified, r.status = False, "not_certified"
+            r.reasons = [f"best certified γ {start.gamma:.6g} is above the requested {gamma:.6g}"]
     r.iterations += sof.iterations
     r.sdp_solves += sof.sdp_solves
     r.extra["sof_gamma"] = sof.gamma
@@ -326,7 +347,7 @@ def _sof_part(warm_start, system):
     return None
 
 
-def design_max_h(system: System, gamma: float, d: float | None = None, *, h_start: float | None = None, rtol: float = 5e-3,
+def design_max_h(system: System, gamma: float, d: float | None = None, *, h_start: float | None = None, rtol: float = 1e-2,
                  h_cap: float = 100.0, progress=None, **kw) -> DesignResult:
     """The largest h_max at which a controller with certified γ ≤ ``gamma`` was found.
 
@@ -345,7 +366,7 @@ def design_max_h(system: System, gamma: float, d: float | None = None, *, h_star
 
     def run(h):
         nonlocal best, iters, solves, warm
-        r = design(system, h, d, gamma=gamma, warm_start=warm, **kw)
+        r = design(system, h, d, gamma=gamma, warm_start=warm, explore=warm is None, **kw)
         iters += r.iterations
         solves += r.sdp_solves
         hist.append({"h_max": h, "certified": r.certified, "gamma": r.gamma, "iterations": r.iterations})
