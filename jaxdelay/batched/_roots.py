@@ -159,10 +159,14 @@ def rightmost_roots(A, Ah, h, num: int = 4, *, N: int = DEFAULT_NODES, newton: i
     Notes
     -----
     Float64 is needed for 1e-8 accuracy: in float32 the roots are good to about 1e-5 relative.
-    Non-symmetric ``eig`` runs on the CPU in JAX. On a GPU, jaxlib versions with a cuSOLVER
-    ``geev`` (or MAGMA) run it on the device; older ones do not implement it and raise
-    ``NotImplementedError`` at trace time: then put the arrays on the CPU
-    (``jax.device_put(x, jax.devices("cpu")[0])``) before calling. Nothing else here needs the CPU.
+    Non-symmetric ``eig`` (``jnp.linalg.eigvals`` of the collocation matrix) is the one step whose
+    placement depends on the backend. On the CPU it is LAPACK ``geev`` (the path tested here). On a
+    GPU, jax 0.10 lowers it to cuSOLVER ``Xgeev`` on the device when cuSOLVER ≥ 11.7.1 is present,
+    and otherwise to a "hybrid" kernel that copies each matrix to the host and runs LAPACK (or
+    MAGMA with ``jax_gpu_use_magma``) there: correct, but host-bound. Older jaxlib versions had no
+    GPU ``eig`` and raised ``NotImplementedError``; there, put the inputs on the CPU
+    (``jax.device_put(x, jax.devices("cpu")[0])``). The Newton polish and everything else run on
+    any device. (The GPU paths were read from jax's source, not run: no GPU was available.)
 
     References
     ----------
