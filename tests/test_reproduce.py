@@ -1,0 +1,59 @@
+"""``jaxdelay reproduce``: rows, JSON keys, table; the real designs run in bench/reproduce (slow here)."""
+import json
+
+import pytest
+
+from jaxdelay.cli import main
+from jaxdelay.synthesis import _reproduce
+from jaxdelay.synthesis._reproduce import KEYS, PAPER_ROWS, format_table
+
+JSON_KEYS = {"example", "controller", "condition", "paper_gamma", "paper_h_max", "paper_iterations", "gamma", "h_max",
+             "iterations", "certified", "lower_bound"}
+
+
+def test_paper_rows_match_notes():
+    """The six claims of NOTES.md: three examples × SOF/DOF, with the paper's γ, h_max, iterations."""
+    assert len(PAPER_ROWS) == 6
+    got = {(r[0], r[1]): (r[5], r[6], r[7]) for r in PAPER_ROWS}
+    assert got == {(1, "sof"): (0.1001, 1.21, 2455), (1, "dof"): (0.1001, 1.35, 4125), (2, "sof"): (2.09, 0.51, 1609),
+                   (2, "dof"): (2.09, 0.57, 11141), (3, "sof"): (2.75, 0.5, 412), (3, "dof"): (2.75, 0.5, 291)}
+    assert {r[4] for r in PAPER_ROWS if r[1] == "dof" and r[0] in (1, 2)} == {2}
+    assert [r[4] for r in PAPER_ROWS if r[1] == "dof" and r[0] == 3] == [4]
+    assert set(KEYS) == JSON_KEYS
+
+
+def _stub(row, **kw):
+    ex, ctrl, cond, d, nc, pg, ph, pit = row
+    return dict(zip(KEYS, (ex, ctrl, cond, pg, ph, pit, pg * 0.9, ph * 1.1, 7, True, pg * 0.85)), time=0.5)
+
+
+def test_cli_json_and_table(monkeypatch, capsys):
+    monkeypatch.setattr(_reproduce, "reproduce_row", _stub)
+    with pytest.raises(SystemExit) as e:
+        main(["reproduce", "--json", "--quiet"])
+    assert e.value.code == 0
+    res = json.loads(capsys.readouterr().out)
+    assert len(res["rows"]) == 6 and all(JSON_KEYS <= set(r) for r in res["rows"])
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--quiet", "--example", "2"])
+    table = capsys.readouterr().out
+    assert "paper γ" in table and table.strip().count("\n") == 3  # header, rule, two rows of example 2
+    assert "corollary2" in table and "1.881" in table  # 0.9 × 2.09
+
+
+def test_not_certified_row_exits_1(monkeypatch, capsys):
+    def stub(row, **kw):
+        out = _stub(row)
+        out.update(certified=False, gamma=None)
+        return out
+    monkeypatch.setattr(_reproduce, "reproduce_row", stub)
+    with pytest.raises(SystemExit) as e:
+        main(["reproduce", "--quiet", "--example", "3", "--controller", "sof"])
+    assert e.value.code == 1
+    assert "—" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_real_row_example3_sof():
+    r = _reproduce.reproduce_row(PAPER_ROWS[4], max_h=False)
+    assert r["certified"] and r["gamma"] <= 2.75 and r["lower_bound"] <= r["gamma"] * (1 + 1e-6)
