@@ -146,7 +146,8 @@ def _run_with(spec, store, out, progress, plot, t0, ex, done, resumed):
                     pts.append(_point(spec, i_d, i_h, i_g, "infeasible", None, lb, "screen", s["message"]))
                 elif lb > 0 and g < lb * (1 - GAMMA_RTOL):
                     pts.append(_point(spec, i_d, i_h, i_g, "infeasible", None, lb, "screen",
-                                      f"{s['message']} > γ = {g:.6g}" if spec.fixed_gain else f"{s['message']} > γ = {g:.6g}"))
+                                      f"{s['message']} > γ = {g:.6g}" if spec.fixed_gain
+                                      else f"γ = {g:.6g} is below {lb:.6g}: {s['message']}"))
                 else:
                     rest.append(i_g)
             col = None
