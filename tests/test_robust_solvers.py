@@ -75,6 +75,8 @@ def nan_in(key):
     def f(problem, name, real):
         out = real()
         v = var(problem, key)
+        if v.value is None:  # the real solve returned no point: nothing to corrupt
+            return out
         M = np.array(v.value, float)
         M[0, 0] = np.nan
         v.save_value(M)
@@ -86,6 +88,8 @@ def shrink_gamma(problem, name, real):
     """Claims half the true optimum: the reported point does not satisfy Ω < 0."""
     out = real()
     g = var(problem, "gamma2")
+    if g.value is None:
+        return out
     g.save_value(np.array(g.value) * 0.25)
     return out
 
@@ -95,6 +99,8 @@ def shrink_P(problem, name, real):
     out = real()
     for k in ("P",):
         v = var(problem, k)
+        if v.value is None:
+            return out
         v.save_value(np.array(v.value) * 1e-3)
     return out
 
@@ -102,6 +108,8 @@ def shrink_P(problem, name, real):
 def indefinite_S(problem, name, real):
     out = real()
     v = var(problem, "S")
+    if v.value is None:
+        return out
     v.save_value(-np.array(v.value))
     return out
 
@@ -246,6 +254,7 @@ def test_cli_unexpected_solver_exception_is_one_line(monkeypatch, capsys):
 # ---------------------------------------------------------------------------------------------
 # synthesis under the same faults (helper "synthesis"; skipped until design lands)
 
+SMALL = load_system("paper:2")  # two states: each design is a handful of small SDPs
 FAULTS = {"error": raise_error, "inaccurate": status(cp.OPTIMAL_INACCURATE), "nan": nan_in("P"),
           "gamma/2": shrink_gamma, "S<0": indefinite_S}
 
@@ -256,10 +265,10 @@ def test_design_under_faults_never_certifies_a_lie(monkeypatch, name):
     design = getattr(synth, "design", None)
     if design is None:
         pytest.skip("jaxdelay.synthesis.design not in this checkout yet")
-    s = load_system("paper:3")
+    s = SMALL
     inject(monkeypatch, FAULTS[name])
     try:
-        res = design(s, 0.3, gamma=5.0)
+        res = design(s, 0.3, gamma=5.0, max_iter=3, starts=1)
     except Exception as e:  # a failure may be reported by raising, but only as the package's error types
         from jaxdelay.errors import InputError, SolverFailure
         assert isinstance(e, (SolverFailure,)), repr(e)

@@ -74,7 +74,7 @@ def solve(problem: cp.Problem, chain: list[str] | None = None, *, accept_inaccur
     # nothing clean: leave the first inaccurate point loaded (it may still verify)
     if snapshot is not None:
         for v, val in snapshot[1].items():
-            v.value = val
+            v.save_value(val)  # no validation: a NaN point must come back as NaN (and be rejected), not raise
         return snapshot[0], attempts
     # Nothing usable: leave no point behind. A cached problem would otherwise still hold the
     # variable values of an earlier, unrelated solve, and callers would verify those.
