@@ -175,6 +175,8 @@ def _design_sof(system, plant, dof, h_max, d, gamma, max_iter, gain_bound, gain_
                 candidates.append((c, f"screen (lower bound {lb:.4g})"))
             if len(candidates) >= starts:
                 break
+    if explore and candidates and start_cert is None:
+        candidates += _ray_search(system, plant, dof, h_max, d, cond, candidates, gain_bound, gain_bound_kind)
     start_info = {"screened": len(screened), "certified_starts": len(candidates)}
     if not candidates and not explore:
         return DesignResult(False, None, h_max, d, None, 0, [], "infeasible_start", time.perf_counter() - t0, None,
@@ -223,6 +225,30 @@ def _design_sof(system, plant, dof, h_max, d, gamma, max_iter, gain_bound, gain_
     return DesignResult(ok, best_cert.gamma if best_cert else None, h_max, d, best_cert if ok else best_cert, iters, best_hist,
                         status, time.perf_counter() - t0, best_cert.controller if best_cert else None, reasons, "default",
                         cond, solves, log, collapsed, notes, start_info)
+
+
+def _ray_search(system, plant, dof, h_max, d, cond, candidates, gain_bound, gain_bound_kind, tries=2):
+    """Scale the best certified gains along their ray (×√10 per step, both ways) while γ improves.
+
+    The screen finds good directions; the LMI is often far more sensitive to the gain's magnitude
+    (Example 1 needs |F| ~ 10³–10⁴, and the best screened high gains are not certifiable)."""
+    out = []
+    for c0, _ in sorted(candidates, key=lambda x: x[0].gamma)[:tries]:
+        F0 = c0.gain()
+        for step in (10 ** 0.5, 10 ** -0.5):
+            best, k = c0, 1
+            while k <= 8:
+                F = F0 * step ** k
+                if not _within_bound(F, gain_bound, gain_bound_kind):
+                    break
+                c, _ = _cert_start(system, plant, F, dof, h_max, d, cond)
+                if c is None or c.gamma >= best.gamma * (1 - 1e-3):
+                    break
+                best, k = c, k + 1
+            if best is not c0:
+                out.append((best, f"ray search (×{step ** (k - 1):.3g})"))
+                break  # growing helped: no need to try shrinking
+    return out
 
 
 def _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, decay):
