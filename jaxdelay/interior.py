@@ -27,8 +27,9 @@ from .lmi.conditions import jax_ops, omega
 class InteriorResult(NamedTuple):
     """Outcome of :func:`interior_margins`.
 
-    margins : (K,) relative margin −λ_max(Ω̂(α))/max|λ(Ω̂(α))| at each point (> 0: Ω̂ < 0 there,
-        up to float64 rounding; NaN where Ω̂ is not finite).
+    margins : (K,) relative margin −λ_max(Ω̃)/max|λ(Ω̃)| of Ω̃ = D^{-1/2} Ω̂(α) D^{-1/2}, D = |diag Ω̂(α)|,
+        at each point, as the verifier's vertex margins (> 0: Ω̂ < 0 there, up to float64 rounding;
+        NaN where Ω̂ is not finite).
     alpha : (K, N) the convex weights checked.
     kind : (K,) 0 vertex, 1 edge point, 2 Dirichlet sample.
     """
@@ -67,6 +68,9 @@ def _margins(mats, F, P, Q, R, S, h_max, gamma2, d, alpha, has_q):
         v = Vertex(**{k: jnp.einsum("n,nij->ij", a, mats[k]) for k in MATRIX_NAMES})
         Om = omega(v, F, P, Q if has_q else None, R, S, h_max, gamma2, d if has_q else None, ops=ops)
         Om = 0.5 * (Om + Om.T)
+        dg = jnp.sqrt(jnp.abs(jnp.diag(Om)))
+        dg = jnp.where(dg > 0, dg, 1.0)
+        Om = Om / dg[:, None] / dg[None, :]  # diagonal scaling, as the verifier's vertex margins
         ev = jnp.linalg.eigvalsh(Om)
         scale = jnp.maximum(jnp.abs(ev[0]), jnp.abs(ev[-1]))
         m = jnp.where(scale > 0, -ev[-1] / scale, 0.0)

@@ -29,7 +29,9 @@ class VerificationReport:
     """Outcome of :func:`verify`. ``certified`` is True only when every check passed exactly.
 
     ``margins`` maps each checked matrix to its relative margin: λ_min(M)/‖M‖₂ for M = P, Q, R, S
-    and −λ_max(Ω̂_i)/‖Ω̂_i‖₂ at vertex i (positive means the strict inequality holds).
+    (small when M is nearly singular) and −λ_max(Ω̃_i)/‖Ω̃_i‖₂ at vertex i, where Ω̃ = D^{-1/2} Ω̂ D^{-1/2}
+    with D = |diag Ω̂| (invariant under diagonal rescaling of states, outputs and h_max; positive means
+    the strict inequality holds).
     """
 
     certified: bool
@@ -83,6 +85,22 @@ def exact_positive_definite(M) -> bool:
                 A[i][j] = A[j][i]
         prev = piv
     return True
+
+
+def _jacobi_margin(M) -> float:
+    """−λ_max(D^{-1/2} M D^{-1/2}) / max|λ| with D = |diag(M)|: the margin of M < 0 after diagonal scaling.
+
+    A congruence, so the sign is that of M < 0; but it is invariant under any diagonal change of
+    variables (state coordinates, output scaling, the h_max in the S row), so a block such as
+    −S/h_max² that is 10¹² times larger than the rest cannot make a sound certificate look marginal.
+    """
+    M = np.asarray(M, dtype=float)
+    M = 0.5 * (M + M.T)
+    if not np.all(np.isfinite(M)):
+        return float("nan")
+    dg = np.sqrt(np.abs(np.diag(M)))
+    dg[dg == 0] = 1.0
+    return _rel_margin(M / dg[:, None] / dg[None, :], negative=True)
 
 
 def _rel_margin(M, negative: bool) -> float:
@@ -156,7 +174,7 @@ def verify(system: System, cert: Certificate, *, interior_samples: int = 0, seed
         Om_f = omega(v, F, *(None if getattr(cert, k) is None else 0.5 * (getattr(cert, k) + getattr(cert, k).T) for k in "PQRS"),
                      cert.h_max, cert.gamma ** 2, cert.d, ops=NUMPY)
         key = f"Omega[{i + 1}]"
-        margins[key] = _rel_margin(Om_f, negative=True)
+        margins[key] = _jacobi_margin(Om_f)
         if not np.isfinite(margins[key]):
             reasons.append(f"Ω at vertex {i + 1} is not finite")
             continue

@@ -11,8 +11,10 @@ from jaxdelay.verify import verify
 
 
 def _np_margin(M):
-    """Independent reference: scipy-free NumPy eigvalsh of the symmetric part, relative to scale."""
+    """Independent reference: NumPy eigvalsh of the symmetric part after diagonal (Jacobi) scaling."""
     M = 0.5 * (M + M.T)
+    dg = np.sqrt(np.abs(np.diag(M)))
+    M = M / np.outer(dg, dg)
     ev = np.linalg.eigvalsh(M)
     return -ev[-1] / max(abs(ev[0]), abs(ev[-1]))
 
