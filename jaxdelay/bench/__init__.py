@@ -3,9 +3,9 @@
 A section is a module ``jaxdelay.bench.<name>`` (not starting with ``_``) that defines
 
     TITLE: str                                  # one line for the table header
-    def run(sizes: list[int], quick: bool) -> list[dict]
+    def run(sizes: list[int], quick: bool) -> list[dict]    # or a generator of rows
 
-and returns one row per (function, size) with at least the keys of :data:`ROW_KEYS`
+and returns (or yields, so progress shows as it goes) one row per (function, size) with at least the keys of :data:`ROW_KEYS`
 (missing timings are None). Add a section by adding a module: nothing else to register.
 Timings are seconds of wall clock after a warm-up call (compilation excluded, reported apart);
 ratios are baseline time / JAX time, measured in the same process.
@@ -49,7 +49,15 @@ def run_sections(names=None, sizes=None, quick: bool = False, progress: Callable
                 if row.get(f"{base}_ratio") is None and b is not None and j:
                     row[f"{base}_ratio"] = b / j
             rows.append(row)
+            if progress:
+                progress(format_row(row))
     return rows
+
+
+def format_row(r: dict) -> str:
+    f = lambda x, u="s": "-" if x is None else (f"{x:.1f}×" if u == "x" else f"{x:.3g} s")
+    return (f"  {r['function']} @ {r['size']}: jax {f(r['jax_s'])} (compile {f(r['compile_s'])}), loop {f(r['loop_s'])} "
+            f"({f(r['loop_ratio'], 'x')}), numpy {f(r['numpy_s'])} ({f(r['numpy_ratio'], 'x')})")
 
 
 # --------------------------------------------------------------------------------------------

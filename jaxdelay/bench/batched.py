@@ -58,7 +58,6 @@ def run(sizes, quick):
     import jax
     from jaxdelay.batched import hinf_norm, screen, simulate, spectral_abscissa
 
-    rows = []
     kloop = 50 if quick else 200
     for size in sizes:
         s, F, A, Ah, B, C, D, h = _loops(size)
@@ -67,7 +66,7 @@ def run(sizes, quick):
         loop = _loop_time(spectral_abscissa, (A, Ah, h), size, kloop)
         tn, ref = timed(nb.spectral_abscissa, A, Ah, h)
         err = float(np.nanmax(np.abs(np.asarray(out) - ref)))
-        rows.append(_row("spectral_abscissa", size, t, c, loop, tn, err))
+        yield _row("spectral_abscissa", size, t, c, loop, tn, err)
         # H∞ norm
         t, c, out = _compile_and_time(hinf_norm, A, Ah, B, C, D, h)
         loop = _loop_time(hinf_norm, (A, Ah, B, C, D, h), size, kloop // 2)
@@ -76,7 +75,7 @@ def run(sizes, quick):
         fin = np.isfinite(o) & np.isfinite(ref)
         err = float(np.max(np.abs(o[fin] / ref[fin] - 1))) if fin.any() else None
         extra = "relative" + ("" if (np.isfinite(o) == np.isfinite(ref)).all() else "; stability flags differ")
-        rows.append(_row("hinf_norm", size, t, c, loop, tn, err, extra))
+        yield _row("hinf_norm", size, t, c, loop, tn, err, extra)
     # simulation: `size` trajectories of 10⁴ steps (10³ with --quick), dt = 1e-3, sawtooth delays
     steps = 1000 if quick else 10000
     dt = 1e-3
@@ -95,7 +94,7 @@ def run(sizes, quick):
             err = float(np.max(np.abs(o - ref)) / max(np.max(np.abs(ref)), 1e-300))
         else:
             tn, err = None, None
-        rows.append(_row(f"simulate ({steps} steps)", size, t, c, loop, tn, err, "relative to max|z|"))
+        yield _row(f"simulate ({steps} steps)", size, t, c, loop, tn, err, "relative to max|z|")
         del out
     # screening: gains × (1 vertex) × delays grid; no loop/NumPy baseline beyond the above
     for size in sizes:
@@ -104,5 +103,4 @@ def run(sizes, quick):
         s, F, *_ = _loops(max(size // 10, 1), seed=2)
         fn = lambda F: screen(s, F, 0.51, n_delays=10).gamma_lower
         t, c, out = _compile_and_time(fn, F)
-        rows.append(_row("screen (hinf, 10 delays/gain)", size, t, c, None, None, None, f"{F.shape[0]} gains × 10 delays"))
-    return rows
+        yield _row("screen (hinf, 10 delays/gain)", size, t, c, None, None, None, f"{F.shape[0]} gains × 10 delays")

@@ -46,7 +46,7 @@ def command(sections, sizes, quick, list_, as_json):
     import jax
     import platform
 
-    progress = None if as_json else (lambda msg: click.echo(msg, err=True))
+    progress = lambda msg: click.echo(msg, err=True)     # stderr, also with --json (stdout stays one object)
     rows = bench.run_sections(sections or None, sizes, quick, progress)
     meta = {"device": str(jax.devices()[0]), "platform": platform.platform(), "x64": bool(jax.config.jax_enable_x64),
             "jax": jax.__version__, "quick": quick}
