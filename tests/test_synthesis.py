@@ -156,3 +156,10 @@ def test_input_errors(ex2):
         design(ex2, 0.3, gain_bound_kind="frobenius")
     with pytest.raises(InputError):
         design(ex2, 0.3, method="magic")
+
+
+def test_bench_section_registered():
+    from jaxdelay import bench
+    assert "synthesis" in bench.available_sections()
+    mod = bench.load_section("synthesis")
+    assert callable(mod.run) and mod.TITLE

@@ -6,6 +6,15 @@ import click
 from ._common import emit_json
 
 
+def _progress(e):
+    it = e.get("iteration") or 0
+    phase = e.get("phase", "")
+    if it % 10 == 0 or not phase.startswith("descent"):
+        g = "" if e.get("gamma") is None else f" γ = {e['gamma']:.6g}"
+        lam = "" if e.get("lambda") is None else f" λ = {e['lambda']:.4g}"
+        click.echo(f"    [{phase}] iteration {it}{g}{lam}", err=True)
+
+
 @click.command("reproduce")
 @click.option("--json", "as_json", is_flag=True,
               help="Print one JSON object with a list 'rows' (keys example, controller, condition, paper_gamma, paper_h_max, "
@@ -26,7 +35,7 @@ def command(as_json, example, controller, no_max_h, quiet):
     for r in rows:
         if not quiet:
             click.echo(f"example {r[0]} {r[1].upper()} ({r[2]}) ...", err=True)
-        out.append(reproduce_row(r, max_h=not no_max_h))
+        out.append(reproduce_row(r, max_h=not no_max_h, progress=None if quiet else _progress))
         if not quiet:
             o = out[-1]
             click.echo(f"  γ = {o['gamma']}, h_max = {o['h_max']}, {o['iterations']} iterations, {o['time']:.1f} s", err=True)
