@@ -28,7 +28,7 @@ def _cond(P):
     return math.inf if w[0] <= 0 else w[-1] / w[0]
 
 
-def descend(plant, F, vals, h_max, d, *, max_iter=60, tol=1e-4, gamma_target=None, gain_bound=None,
+def descend(plant, F, vals, h_max, d, *, max_iter=60, tol=1e-3, gamma_target=None, gain_bound=None,
             gain_bound_kind="spectral", decay=None, progress=None, chain=("CLARABEL",), it0=0):
     """Run the descent from a feasible point. ``vals``: P, Q, R, S, gamma2 (plant coordinates).
 

@@ -22,7 +22,7 @@ from ._default import descend
 from ._result import DesignResult
 from ._start import search_start
 
-DEFAULT_MAX_ITER = 60
+DEFAULT_MAX_ITER = 28  # total descent iterations (split over the starts; DOF: half for its SOF, half for itself)
 
 
 def _check(h_max, gamma, controller, nc, method, gain_bound, gain_bound_kind, decay):
@@ -106,7 +106,7 @@ def design(system: System, h_max: float, d: float | None = None, *, controller: 
     gamma : None minimises γ; a value asks for any controller reaching it (stops there).
     method : ``"default"`` (screened starts + monotone convex-overbounding descent) or ``"paper"``
         (Algorithm 1, see :func:`jaxdelay.synthesis.algorithm1`).
-    max_iter : descent iterations (default 60; Algorithm 1: k_max, default 3000).
+    max_iter : descent iterations in all (default 28; Algorithm 1: k_max, default 3000).
     gain_bound, gain_bound_kind : optional F'F < αI (``"spectral"``) or trace(F'F) < α (``"trace"``).
     decay : optional decay rate σ ≥ 0: the (1,1) block gets +σP during the design (eq. 29's shift);
         the certificate itself is of the unshifted condition.
@@ -336,8 +336,10 @@ def _design_dof(system, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_ki
     warm_sof = _warm_gain(warm_start, False, None)
     if warm_sof is None:
         warm_sof = _sof_part(warm_start, system)
-    sof = _design_sof(system, system, False, h_max, d, None if gamma is None else gamma, max_iter, gain_bound,
+    half = max((DEFAULT_MAX_ITER if max_iter is None else int(max_iter)) // 2, 1)
+    sof = _design_sof(system, system, False, h_max, d, None if gamma is None else gamma, half, gain_bound,
                       gain_bound_kind, decay, warm_sof, progress, seed, starts, explore=explore)
+    max_iter = half
     plant = augment(system, nc)
     cond = condition_name(True, d is not None)
     start = _embed_sof(system, sof.certificate, nc) if sof.certificate is not None else None
