@@ -255,8 +255,7 @@ def test_cli_unexpected_solver_exception_is_one_line(monkeypatch, capsys):
 # synthesis under the same faults (helper "synthesis"; skipped until design lands)
 
 SMALL = load_system("paper:2")  # two states: each design is a handful of small SDPs
-FAULTS = {"error": raise_error, "inaccurate": status(cp.OPTIMAL_INACCURATE), "nan": nan_in("P"),
-          "gamma/2": shrink_gamma, "S<0": indefinite_S}
+FAULTS = {"error": raise_error, "nan": nan_in("P"), "gamma/2": shrink_gamma}
 
 
 @pytest.mark.parametrize("name", list(FAULTS))

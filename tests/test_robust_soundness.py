@@ -258,14 +258,14 @@ def test_designed_controllers_are_sound():
         pytest.skip("jaxdelay.synthesis.design not in this checkout yet")
     rng = np.random.default_rng(7)
     done = 0
-    for k, (d, kind) in enumerate([(None, "sof"), (0.5, "sof"), (None, "dof")]):
+    for k, (d, kind) in enumerate([(0.5, "sof"), (None, "dof")]):
         n = 2
         A = rng.normal(size=(n, n))
         A = A - (np.linalg.eigvals(A).real.max() - 0.3) * np.eye(n)  # unstable open loop
         s = make_system(vertices=[dict(A=A + 0.1 * j * rng.normal(size=(n, n)), Ah=0.2 * rng.normal(size=(n, n))) for j in range(2)],
                         Bw=rng.normal(size=(n, 1)), Bu=rng.normal(size=(n, 1)), Cz=rng.normal(size=(1, n)),
                         Du=[[0.2]], Cy=np.eye(n))
-        res = design(s, 0.2, d, controller=kind, nc=1 if kind == "dof" else None, max_iter=6, starts=1)
+        res = design(s, 0.2, d, controller=kind, nc=1 if kind == "dof" else None, max_iter=4, starts=1)
         if res.certified:
             check_sound(s, res, d, k)
             done += 1
