@@ -156,6 +156,21 @@ def cases():
                        (["paper:2", "--hmax", "0.5", "--gamma", "-1"], "--gamma"),
                        (["paper:2", "--hmax", "0.5", "--out", "@plainfile/c.json"], "--out")]:
         add("design", args, frag)
+    for args, frag in [(["--max-iter", "-1"], "--max-iter"), (["--gain-bound", "-1"], "--gain-bound"), (["--decay", "-1"], "--decay"),
+                       (["--controller", "dof", "--nc", "0"], "--nc"), (["--largest-hmax"], "--largest-hmax")]:
+        add("design", ["paper:2", "--hmax", "0.5"] + args, frag)
+    # simulate, bench, reproduce
+    c3 = CERTS / "paper3_sof.json"
+    for args, frag in [(["--T", "-1"], "--T"), (["--dt", "0"], "--dt"), (["--dt", "nan"], "--dt"), (["--d", "-1"], "--d"),
+                       (["--iters", "-3", "--disturbance", "worst"], "--iters"), (["--freq", "-1", "--disturbance", "sine"], "--freq"),
+                       (["--switch", "0"], "--switch"), (["--plot", "@plainfile/x.png"], "--plot")]:
+        add("simulate", ["paper:3", c3] + args + ([] if "--plot" in args else ["--no-plot"]), frag)
+    add("simulate", ["paper:3", "@truncated.json", "--no-plot"], "truncated.json", "not valid JSON")
+    add("simulate", ["@nan.toml", c3, "--no-plot"], "'A'")
+    add("bench", ["--section", "nope"], "--section")
+    add("bench", ["--sizes", "a,b"], "--sizes")
+    add("bench", ["--sizes", "-5"], "--sizes")
+    add("reproduce", ["--example", "4"], "--example")
     add("bogus", [], "No such command")
     return c
 
