@@ -31,11 +31,15 @@ def command(as_json, example, controller, no_max_h, quiet):
     from ..synthesis._reproduce import PAPER_ROWS, format_table, reproduce_row
 
     rows = [r for r in PAPER_ROWS if (not example or str(r[0]) in example) and (not controller or r[1] in controller)]
-    out = []
+    out, sof = [], {}
     for r in rows:
         if not quiet:
             click.echo(f"example {r[0]} {r[1].upper()} ({r[2]}) ...", err=True)
-        out.append(reproduce_row(r, max_h=not no_max_h, progress=None if quiet else _progress))
+        o = reproduce_row(r, max_h=not no_max_h, progress=None if quiet else _progress, sof=sof.get((r[0], r[6])))
+        res = o.pop("_result", None)
+        if r[1] == "sof":
+            sof[(r[0], r[6])] = res
+        out.append(o)
         if not quiet:
             o = out[-1]
             click.echo(f"  γ = {o['gamma']}, h_max = {o['h_max']}, {o['iterations']} iterations, {o['time']:.1f} s", err=True)

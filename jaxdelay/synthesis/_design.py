@@ -336,10 +336,20 @@ def _design_dof(system, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_ki
     warm_sof = _warm_gain(warm_start, False, None)
     if warm_sof is None:
         warm_sof = _sof_part(warm_start, system)
-    half = max((DEFAULT_MAX_ITER if max_iter is None else int(max_iter)) // 2, 1)
-    sof = _design_sof(system, system, False, h_max, d, None if gamma is None else gamma, half, gain_bound,
-                      gain_bound_kind, decay, warm_sof, progress, seed, starts, explore=explore)
-    max_iter = half
+    total = DEFAULT_MAX_ITER if max_iter is None else int(max_iter)
+    wc = getattr(warm_start, "certificate", warm_start)
+    if isinstance(wc, Certificate) and not wc.is_dof and wc.h_max == h_max and wc.d == d and \
+            wc.uses_rate_bound == (d is not None) and verify(system, wc).certified:
+        # a verified SOF design at this very (h_max, d) was handed in: start from it, do not redo it
+        sof = DesignResult(True, wc.gamma, h_max, d, wc, int(getattr(warm_start, "iterations", 0) or 0),
+                           list(getattr(warm_start, "gamma_history", []) or [wc.gamma]), "certified", 0.0, wc.controller, [],
+                           "default", wc.condition, int(getattr(warm_start, "sdp_solves", 0) or 0))
+    else:
+        half = max(total // 2, 1)
+        sof = _design_sof(system, system, False, h_max, d, None if gamma is None else gamma, half, gain_bound,
+                          gain_bound_kind, decay, warm_sof, progress, seed, starts, explore=explore)
+        total -= half
+    max_iter = total
     plant = augment(system, nc)
     cond = condition_name(True, d is not None)
     start = _embed_sof(system, sof.certificate, nc) if sof.certificate is not None else None
@@ -394,7 +404,9 @@ def design_max_h(system: System, gamma: float, d: float | None = None, *, h_star
 
     def run(h):
         nonlocal best, iters, solves, warm
-        r = design(system, h, d, gamma=gamma, warm_start=warm, explore=warm is None, **kw)
+        wc = getattr(warm, "certificate", warm)
+        settled = wc is not None and getattr(wc, "gamma", math.inf) <= gamma * (1 + 1e-9)
+        r = design(system, h, d, gamma=gamma, warm_start=warm, explore=not settled, **kw)
         iters += r.iterations
         solves += r.sdp_solves
         hist.append({"h_max": h, "certified": r.certified, "gamma": r.gamma, "iterations": r.iterations})

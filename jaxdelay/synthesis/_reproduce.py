@@ -18,9 +18,11 @@ KEYS = ("example", "controller", "condition", "paper_gamma", "paper_h_max", "pap
         "certified", "lower_bound")
 
 
-def reproduce_row(row, *, progress=None, max_h: bool = True) -> dict:
+def reproduce_row(row, *, progress=None, max_h: bool = True, sof=None) -> dict:
     """One row: our certified γ at the paper's h_max (and its iterations, time, lower bound), and our
-    largest certified h_max at the paper's γ."""
+    largest certified h_max at the paper's γ. A DOF row starts from ``sof`` (the SOF row's design at
+    the same h_max, when given: "a DOF design starts from the best SOF"); its iterations then
+    include the SOF's."""
     from . import design, design_max_h
     from ._start import lower_bound
     from ..verify import verify
@@ -28,7 +30,9 @@ def reproduce_row(row, *, progress=None, max_h: bool = True) -> dict:
     ex, ctrl, cond, d, nc, pg, ph, pit = row
     system = load_system(f"paper:{ex}")
     t0 = time.perf_counter()
-    r = design(system, ph, d, controller=ctrl, nc=nc, progress=progress)
+    warm = sof if (ctrl == "dof" and sof is not None and sof.certified and sof.h_max == ph) else None
+    r = design(system, ph, d, controller=ctrl, nc=nc, progress=progress, warm_start=warm)
+    out_result = r
     t_design = time.perf_counter() - t0
     out = dict(zip(KEYS, (ex, ctrl, cond, pg, ph, pit, None, None, r.iterations, False, None)))
     out["time"] = t_design
@@ -50,11 +54,19 @@ def reproduce_row(row, *, progress=None, max_h: bool = True) -> dict:
         out["h_max_iterations"] = m.iterations
         out["h_max_time"] = time.perf_counter() - t1
         out["certified"] = out["certified"] and m.certified
+    out["_result"] = out_result
     return out
 
 
 def reproduce(rows=PAPER_ROWS, *, progress=None, max_h: bool = True) -> list[dict]:
-    return [reproduce_row(r, progress=progress, max_h=max_h) for r in rows]
+    out, sof = [], {}
+    for r in rows:
+        o = reproduce_row(r, progress=progress, max_h=max_h, sof=sof.get((r[0], r[6])))
+        if r[1] == "sof":
+            sof[(r[0], r[6])] = o.pop("_result", None)
+        o.pop("_result", None)
+        out.append(o)
+    return out
 
 
 def format_table(rows: list[dict]) -> str:
