@@ -31,14 +31,15 @@ def command(as_json, example, controller, no_max_h, quiet):
     from ..synthesis._reproduce import PAPER_ROWS, format_table, reproduce_row
 
     rows = [r for r in PAPER_ROWS if (not example or str(r[0]) in example) and (not controller or r[1] in controller)]
-    out, sof = [], {}
+    out, sof, sofm = [], {}, {}
     for r in rows:
         if not quiet:
             click.echo(f"example {r[0]} {r[1].upper()} ({r[2]}) ...", err=True)
-        o = reproduce_row(r, max_h=not no_max_h, progress=None if quiet else _progress, sof=sof.get((r[0], r[6])))
-        res = o.pop("_result", None)
+        o = reproduce_row(r, max_h=not no_max_h, progress=None if quiet else _progress, sof=sof.get((r[0], r[6])),
+                          sof_max_h=sofm.get(r[0]))
+        res, m = o.pop("_result", None), o.pop("_max_h_result", None)
         if r[1] == "sof":
-            sof[(r[0], r[6])] = res
+            sof[(r[0], r[6])], sofm[r[0]] = res, m
         out.append(o)
         if not quiet:
             o = out[-1]

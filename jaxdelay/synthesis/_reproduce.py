@@ -18,11 +18,12 @@ KEYS = ("example", "controller", "condition", "paper_gamma", "paper_h_max", "pap
         "certified", "lower_bound")
 
 
-def reproduce_row(row, *, progress=None, max_h: bool = True, sof=None) -> dict:
+def reproduce_row(row, *, progress=None, max_h: bool = True, sof=None, sof_max_h=None) -> dict:
     """One row: our certified γ at the paper's h_max (and its iterations, time, lower bound), and our
     largest certified h_max at the paper's γ. A DOF row starts from ``sof`` (the SOF row's design at
     the same h_max, when given: "a DOF design starts from the best SOF"); its iterations then
-    include the SOF's."""
+    include the SOF's. Its largest-h_max search starts from ``sof_max_h`` (the SOF row's result at
+    the paper's γ, embedded exactly), so it is never below the SOF's."""
     from . import design, design_max_h
     from ._start import lower_bound
     from ..verify import verify
@@ -47,8 +48,11 @@ def reproduce_row(row, *, progress=None, max_h: bool = True, sof=None) -> dict:
         out["reasons"] = r.reasons
     if max_h:
         t1 = time.perf_counter()
-        m = design_max_h(system, pg, d, controller=ctrl, nc=nc, h_start=ph, warm_start=r if r.certified else None,
-                         progress=progress)
+        warm, h0 = (r if r.certified else None), ph
+        if ctrl == "dof" and sof_max_h is not None and sof_max_h.certified and sof_max_h.h_max >= ph * 0.9:
+            warm, h0 = sof_max_h, sof_max_h.h_max
+        m = design_max_h(system, pg, d, controller=ctrl, nc=nc, h_start=h0, warm_start=warm, progress=progress)
+        out["_max_h_result"] = m
         out["h_max"] = m.h_max if m.certified else None
         out["h_max_certified"] = m.certified
         out["h_max_iterations"] = m.iterations
@@ -59,12 +63,12 @@ def reproduce_row(row, *, progress=None, max_h: bool = True, sof=None) -> dict:
 
 
 def reproduce(rows=PAPER_ROWS, *, progress=None, max_h: bool = True) -> list[dict]:
-    out, sof = [], {}
+    out, sof, sofm = [], {}, {}
     for r in rows:
-        o = reproduce_row(r, progress=progress, max_h=max_h, sof=sof.get((r[0], r[6])))
+        o = reproduce_row(r, progress=progress, max_h=max_h, sof=sof.get((r[0], r[6])), sof_max_h=sofm.get(r[0]))
+        res, m = o.pop("_result", None), o.pop("_max_h_result", None)
         if r[1] == "sof":
-            sof[(r[0], r[6])] = o.pop("_result", None)
-        o.pop("_result", None)
+            sof[(r[0], r[6])], sofm[r[0]] = res, m
         out.append(o)
     return out
 
