@@ -85,6 +85,8 @@ def parse_matrix(text: str, field: str = "--gain") -> np.ndarray:
         raise InputError(f"not a matrix literal (write it as a list of rows, like '[[-7.1, 0.45]]'): {text!r}", field=field)
     if len({len(r) for r in val}) != 1:
         raise InputError("rows of different lengths", field=field)
+    if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for r in val for x in r):
+        raise InputError("matrix entries must be numbers (a list of rows of numbers, like '[[-7.1, 0.45]]')", field=field)
     try:
         M = np.array(val, dtype=float)
     except (TypeError, ValueError):

@@ -169,7 +169,10 @@ def _gain(value, spec_path: Path, source: str, system: System, controller: str, 
         p = Path(value)
         if not p.is_absolute():
             p = spec_path.parent / p
-        cert = load_certificate(str(p))
+        try:
+            cert = load_certificate(str(p))
+        except InputError as e:  # name the spec and its field too, not only the certificate file
+            raise InputError(f"{e}", source, "gain") from None
         value = cert.controller
         kind = value.get("kind")
         if kind != controller:
