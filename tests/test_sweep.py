@@ -343,3 +343,32 @@ def test_second_sweep_in_the_same_folder_is_refused(tmp_path):
         assert code == 2 and "another jaxdelay sweep is running" in err, err
     finally:
         held.close()
+
+
+def test_theorem1_certificate_of_a_larger_d_serves_smaller_d(tmp_path, monkeypatch):
+    """A certificate for rate bound d' holds for every d < d'; the sweep re-verifies it there and
+    keeps the smaller γ*, so γ*(h_max, d) never decreases in d."""
+    from jaxdelay.lmi.analysis import analyze
+
+    def fake_design(system, h_max, d=None, *, controller="sof", nc=None, gamma=None, warm_start=None, **kw):
+        F = F2 if d == 0.5 else [[-60.0, -14.0]]          # a worse controller for d = 0
+        r = analyze(system, np.array(F), h_max, d)
+        return types.SimpleNamespace(certified=r.certified, gamma=r.gamma, certificate=r.certificate, iterations=1,
+                                     status=r.status, reasons=r.reasons)
+
+    mod = types.ModuleType("jaxdelay.synthesis")
+    mod.design = fake_design
+    monkeypatch.setitem(sys.modules, "jaxdelay.synthesis", mod)
+    spec = write_spec(tmp_path, gain="", condition='"theorem1"', grid_h="[0.3]", grid_g="[2.03, 2.5, 40.0]",
+                      grid_extra="d = [0.0, 0.5]\n")
+    # the neighbour-gain shortcut does not apply (one h_max per d), so each column is one fake design
+    run_sweep(load_spec(spec), tmp_path / "o", workers=1, progress=False, plot=False)
+    res = load_result(tmp_path / "o")
+    g0 = analyze(load_system("paper:2"), np.array([[-60.0, -14.0]]), 0.3, 0.0).gamma
+    assert res.gamma_star[1, 0] < g0                          # the d = 0.5 design is better ...
+    assert res.gamma_star[0, 0] == pytest.approx(res.gamma_star[1, 0])   # ... and now serves d = 0 too
+    assert list(res.status[0, 0]) == list(res.status[1, 0])
+    con = sqlite3.connect(tmp_path / "o" / "results.sqlite")
+    import json
+    c = cert_from_dict(json.loads(con.execute("SELECT certificate FROM columns WHERE i_d = 0").fetchone()[0]))
+    assert c.d == 0.0 and verify(load_system("paper:2"), c).certified

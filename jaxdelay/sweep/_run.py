@@ -176,13 +176,65 @@ def _run_with(spec, store, out, progress, plot, t0, ex, done, resumed):
     finally:
         bar.close()
 
-    # 4. export
+    # 4. a certificate for a larger rate bound d holds for every smaller one
+    _monotone_in_d(spec, store)
+
+    # 5. export
     files = [str(store.export_csv())]
     if plot:
         from ._result import load_result
         from ..plots import save_figures
         files += [str(p) for p in save_figures(load_result(out), out)]
     return _summary(spec, store, out, resumed, sdp_run, time.perf_counter() - t0, ex, files)
+
+
+def _monotone_in_d(spec: SweepSpec, store: Store) -> int:
+    """Theorem 1/2 sweeps: reuse each column's certificate at every smaller d of the same h_max.
+
+    The rate bound enters Ω only through −(1 − d)Q with Q ≻ 0, which grows more negative as d
+    decreases, so a certificate for d' is one for every d < d'. Where that certifies a smaller γ
+    than the column's own design did, the certificate is re-verified at the smaller d (and at each
+    γ it newly certifies) and replaces the column's γ*. Returns the number of columns improved.
+    """
+    if not spec.rate_bound or len(spec.d) < 2:
+        return 0
+    from ..certificate import from_dict as cert_from_dict
+    from ..verify import verify
+
+    cols = store.columns()
+    pts = {(p["i_d"], p["i_h"], p["i_g"]): p for p in store.points()}
+    improved = 0
+    for i_h in range(len(spec.h_max)):
+        best = None  # (γ, certificate dict, its d) over the larger d done so far
+        for i_d in reversed(range(len(spec.d))):
+            c = cols.get((i_d, i_h))
+            if c is None:
+                continue
+            own = c["gamma_star"]
+            if best is not None and (own is None or best[0] < own * (1 - 1e-9)):
+                try:
+                    cert = cert_from_dict(best[1])
+                except Exception:  # noqa: BLE001 - an unreadable certificate is simply not reused
+                    cert = None
+                if cert is not None and cert.condition in ("theorem1", "theorem2"):
+                    cert = dataclasses.replace(cert, d=float(spec.d[i_d]))
+                    if verify(spec.system, cert).certified:
+                        changed = []
+                        for i_g, g in enumerate(spec.gamma):
+                            p = pts.get((i_d, i_h, i_g))
+                            if p is None or p["status"] == "certified" or g < cert.gamma:
+                                continue
+                            if verify(spec.system, dataclasses.replace(cert, gamma=float(g))).certified:
+                                changed.append({**p, "status": "certified", "decided_by": p["decided_by"],
+                                                "message": f"certificate designed for d = {best[2]:g} (valid for every smaller d) "
+                                                           f"verified at d = {spec.d[i_d]:g}, γ = {g:.6g}"})
+                        msg = f"γ* from the certificate designed for d = {best[2]:g}, re-verified at d = {spec.d[i_d]:g}"
+                        store.improve_column(i_d, i_h, cert.gamma, cert.to_dict(), msg, changed)
+                        own, c = cert.gamma, {**c, "certificate": cert.to_dict()}
+                        improved += 1
+            if own is not None and c.get("certificate") and (best is None or own < best[0]):
+                best = (own, c["certificate"], spec.d[i_d])
+    return improved
 
 
 def _screen(spec: SweepSpec) -> dict:
