@@ -160,7 +160,7 @@ def gamma_star_heatmap(result):
     if Z.count() >= 4 and len(d) >= 2 and len(result.h_max) >= 2:
         try:
             cs = a.contour(result.h_max, d, Z, colors="white", linewidths=0.9)
-            a.clabel(cs, fontsize=7, fmt="%.3g")
+            a.clabel(cs, fontsize=7, fmt="%.4g")
         except (ValueError, TypeError):  # too few finite values for contours
             pass
     a.set_xlabel("delay bound $h_{\\max}$ (s)")
