@@ -33,7 +33,7 @@ def run(sizes, quick):
         t_pap, it_pap, ok_pap = None, None, None
         if not quick:
             t0 = time.perf_counter()
-            rp = design(s, ph, d, controller=ctrl, nc=nc, gamma=pg, method="paper", max_iter=max(pit, 500))
+            rp = design(s, ph, d, controller=ctrl, nc=nc, gamma=pg, method="paper", max_iter=min(max(pit, 500), 3000))
             t_pap, it_pap, ok_pap = time.perf_counter() - t0, rp.iterations, rp.certified
         g = f"{r.gamma:.5g}" if r.certified else "not certified"
         note = (f"ex{ex} {ctrl} {cond}: γ {g} at h_max {ph} (paper {pg}, lower bound {lb:.5g}); "
