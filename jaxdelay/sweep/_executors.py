@@ -37,7 +37,13 @@ class SerialExecutor:
 
 
 class LocalExecutor:
-    """A pool of spawned worker processes on this machine (one BLAS thread each)."""
+    """N workers on this machine: a thread of this process (already warm: imports done, JAX
+    compiled) plus N − 1 spawned worker processes (one BLAS thread each).
+
+    The coordinator only waits and writes, so one column can run beside it; that also hides the
+    start-up of the spawned workers (imports, first cvxpy compilation), which on small sweeps
+    costs more than a second process wins. Only that one thread uses cvxpy in this process.
+    """
 
     name = "local"
 
@@ -45,28 +51,32 @@ class LocalExecutor:
         from ._work import init_local_worker
 
         self.slots = int(workers)
-        saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-        for k in _THREAD_VARS:          # one thread per worker: N workers on N cores, no oversubscription
+        self._thread = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxdelay-sweep")
+        self._local = None
+        for k in _THREAD_VARS:          # one BLAS thread per spawned worker: no oversubscription
             os.environ.setdefault(k, "1")
         # JAX keeps its threads: a chain head (a cold design, the random start search in JAX) runs alone.
-        self._saved = saved
-        self.pool = cf.ProcessPoolExecutor(max_workers=self.slots, mp_context=mp.get_context("spawn"),
+        self.pool = cf.ProcessPoolExecutor(max_workers=self.slots - 1, mp_context=mp.get_context("spawn"),
                                            initializer=init_local_worker, initargs=(os.getpid(),))
 
     def submit(self, fn, *args):
+        if self._local is None or self._local.done():
+            self._local = self._thread.submit(fn, *args)
+            return self._local
         return self.pool.submit(fn, *args)
 
     def warm_up(self):
-        """Start every worker and let it import the SDP stack in the background."""
+        """Start every spawned worker and let it import the SDP stack in the background."""
         from ._work import warm_up
-        for _ in range(self.slots):
+        for _ in range(self.slots - 1):
             self.pool.submit(warm_up)
 
     def close(self):
+        self._thread.shutdown(wait=True, cancel_futures=True)
         self.pool.shutdown(wait=True, cancel_futures=True)
 
     def describe(self) -> str:
-        return f"{self.slots} local worker processes"
+        return f"{self.slots} local workers (a thread of this process and {self.slots - 1} spawned processes)"
 
 
 class DaskExecutor:
