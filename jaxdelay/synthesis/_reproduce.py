@@ -31,7 +31,12 @@ def reproduce_row(row, *, progress=None, max_h: bool = True, sof=None, sof_max_h
     ex, ctrl, cond, d, nc, pg, ph, pit = row
     system = load_system(f"paper:{ex}")
     t0 = time.perf_counter()
-    warm = sof if (ctrl == "dof" and sof is not None and sof.certified and sof.h_max == ph) else None
+    warm = None
+    if ctrl == "dof":
+        if sof is not None and sof.certified and sof.h_max == ph:
+            warm = sof  # the SOF design at this very h_max
+        elif sof_max_h is not None and sof_max_h.certified:
+            warm = sof_max_h  # the SOF row's controller at the largest h_max it certified (a nearby h_max)
     r = design(system, ph, d, controller=ctrl, nc=nc, progress=progress, warm_start=warm)
     out_result = r
     t_design = time.perf_counter() - t0
