@@ -37,12 +37,15 @@ class SerialExecutor:
 
 
 class LocalExecutor:
-    """N workers on this machine: a thread of this process (already warm: imports done, JAX
-    compiled) plus N − 1 spawned worker processes (one BLAS thread each).
+    """N workers on this machine: this process (already warm: imports done, JAX compiled) plus
+    N − 1 spawned worker processes (one BLAS thread each).
 
-    The coordinator only waits and writes, so one column can run beside it; that also hides the
-    start-up of the spawned workers (imports, first cvxpy compilation), which on small sweeps
-    costs more than a second process wins. Only that one thread uses cvxpy in this process.
+    The coordinator would otherwise only wait; running one column itself also hides the start-up
+    of the spawned workers (imports, first cvxpy compilation), which on small sweeps costs more
+    than a second process wins. The column given to this process runs in the main thread when
+    the coordinator calls :meth:`run_local`, just before it waits on the others (no second
+    thread: JAX and cvxpy are then never used concurrently in one process). Columns the spawned
+    workers finish meanwhile are written as soon as it returns.
     """
 
     name = "local"
@@ -51,19 +54,33 @@ class LocalExecutor:
         from ._work import init_local_worker
 
         self.slots = int(workers)
-        self._thread = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxdelay-sweep")
-        self._local = None
-        for k in _THREAD_VARS:          # one BLAS thread per spawned worker: no oversubscription
+        self._local = None          # (future, fn, args) waiting for run_local
+        for k in _THREAD_VARS:      # one BLAS thread per spawned worker: no oversubscription
             os.environ.setdefault(k, "1")
         # JAX keeps its threads: a chain head (a cold design, the random start search in JAX) runs alone.
         self.pool = cf.ProcessPoolExecutor(max_workers=self.slots - 1, mp_context=mp.get_context("spawn"),
                                            initializer=init_local_worker, initargs=(os.getpid(),))
 
     def submit(self, fn, *args):
-        if self._local is None or self._local.done():
-            self._local = self._thread.submit(fn, *args)
-            return self._local
+        if self._local is None:
+            f = cf.Future()
+            self._local = (f, fn, args)
+            return f
         return self.pool.submit(fn, *args)
+
+    def run_local(self):
+        """Run the column given to this process, if any (blocking, in this thread)."""
+        if self._local is None:
+            return
+        f, fn, args = self._local
+        try:
+            res = fn(*args)
+        except Exception as e:  # noqa: BLE001 - delivered through the future, like a worker's
+            self._local = None
+            f.set_exception(e)
+            return
+        self._local = None
+        f.set_result(res)
 
     def warm_up(self):
         """Start every spawned worker and let it import the SDP stack in the background."""
@@ -72,11 +89,11 @@ class LocalExecutor:
             self.pool.submit(warm_up)
 
     def close(self):
-        self._thread.shutdown(wait=True, cancel_futures=True)
+        self._local = None
         self.pool.shutdown(wait=True, cancel_futures=True)
 
     def describe(self) -> str:
-        return f"{self.slots} local workers (a thread of this process and {self.slots - 1} spawned processes)"
+        return f"{self.slots} local workers (this process and {self.slots - 1} spawned)"
 
 
 class DaskExecutor:

@@ -332,8 +332,11 @@ def _drive(spec, store, ex, chains, deferred, open_cols, scr, bar) -> int:
             if ci not in busy and chains[ci]:
                 submit(ci)
 
+    run_local = getattr(ex, "run_local", None)
     fill()
     while in_flight:
+        if run_local is not None:
+            run_local()           # this process's own column (if it has one), then collect the rest
         finished, _ = cf.wait(list(in_flight), return_when=cf.FIRST_COMPLETED)
         for f in finished:
             ci, (i_d, i_h) = in_flight.pop(f)
