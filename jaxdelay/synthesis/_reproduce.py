@@ -1,6 +1,7 @@
 """The paper's Tables 1–3 (Parlakci 2023, Section 6) beside ours: six rows, three examples × SOF/DOF."""
 from __future__ import annotations
 
+import math
 import time
 
 from .._system import augment, load_system
@@ -47,7 +48,19 @@ def reproduce_row(row, *, progress=None, max_h: bool = True, sof=None, sof_max_h
         out["gamma"] = r.gamma
         out["certified"] = True
         plant = augment(system, nc) if ctrl == "dof" else system
-        out["lower_bound"] = lower_bound(plant, r.certificate.gain(), ph)
+        F = r.certificate.gain()
+        if ctrl == "dof" and r.collapsed_to_sof:
+            # B_c = C_c = 0: the controller states neither see y nor act on u, so the map w → z is that
+            # of the static gain D_c (and the stiff augmented loop only strains the root finder)
+            out["lower_bound"] = lower_bound(system, F[: system.m, : system.p], ph)
+        else:
+            out["lower_bound"] = lower_bound(plant, F, ph)
+        if not math.isfinite(out["lower_bound"]):
+            # a verified certificate implies stability at every constant delay ≤ h_max: an "unstable"
+            # screen here is the root finder's error on a stiff loop, not a bound
+            out["lower_bound_note"] = "the batched screen reported an unstable frozen loop for a certified design " \
+                                      "(root-finder error on a stiff loop); no lower bound"
+            out["lower_bound"] = None
         out["collapsed_to_sof"] = r.collapsed_to_sof
     else:
         out["reasons"] = r.reasons
