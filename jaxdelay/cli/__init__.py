@@ -9,7 +9,7 @@ import sys
 
 import click
 
-from ._common import run_guarded
+from ._common import enable_compile_cache, run_guarded
 
 COMMANDS = ("verify", "analyze", "design", "reproduce", "sweep", "plot", "simulate", "bench")
 
@@ -51,6 +51,7 @@ def main(argv=None):
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    enable_compile_cache()
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
     return run_guarded(lambda: _group.main(args=argv, prog_name="jaxdelay", standalone_mode=False), debug)

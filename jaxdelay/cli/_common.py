@@ -12,6 +12,26 @@ import numpy as np
 from ..errors import InputError, SolverFailure
 
 
+def enable_compile_cache() -> None:
+    """Keep JAX's compiled code on disk (``~/.cache/jaxdelay/xla``) unless a cache is already set.
+
+    Compiling the batched screens costs ~30 s per plant shape. This is a CLI (and test) choice: the
+    library itself leaves JAX's global configuration alone.
+    """
+    import os
+
+    import jax
+
+    try:
+        if not jax.config.jax_compilation_cache_dir:
+            path = os.path.join(os.path.expanduser("~"), ".cache", "jaxdelay", "xla")
+            os.makedirs(path, exist_ok=True)
+            jax.config.update("jax_compilation_cache_dir", path)
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    except Exception:  # noqa: BLE001 - a cache is an optimisation only
+        pass
+
+
 def run_guarded(fn, debug: bool = False) -> int:
     """Run a click main; map errors to the contract's exit codes and one-line messages."""
     try:

@@ -15,23 +15,6 @@ BATCH = 1024  # gains per stability screen (one compiled shape for every call)
 HINF_BATCH = 64  # gains per H∞ screen
 
 
-def _enable_compile_cache():
-    """Compiling the batched screens costs ~30 s per plant shape; keep the compiled code on disk
-    (``~/.cache/jaxdelay/xla``) unless the user already chose a JAX compilation cache."""
-    import os
-
-    import jax
-
-    try:
-        if not jax.config.jax_compilation_cache_dir:
-            path = os.path.join(os.path.expanduser("~"), ".cache", "jaxdelay", "xla")
-            os.makedirs(path, exist_ok=True)
-            jax.config.update("jax_compilation_cache_dir", path)
-            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-    except Exception:  # noqa: BLE001 - a cache is an optimisation only
-        pass
-
-
 def _stable(plant: System, F, h_max):
     from ..batched import screen
 
@@ -67,7 +50,6 @@ def search_start(plant: System, h_max: float, *, keep: int = 4, seed: int = 0, a
     stable ones are scored by their largest constant-delay H∞ norm (a lower bound on any γ they could
     certify); ``refine`` rounds resample around the best (a crude batched cross-entropy step).
     """
-    _enable_compile_cache()
     rng = np.random.default_rng(seed)
     m, p = plant.m, plant.p
     F = random_gains(m, p, BATCH, rng)
