@@ -95,7 +95,13 @@ def design_column(system, controller: str, nc, h_max: float, d, gammas, warm_sta
             solves_extra = len(a.attempts)
             if a.certified:
                 start = a.certificate
-        r = _continue(system, controller, nc, float(h_max), d, start, kw) if start is not None else None
+        r = None
+        if start is not None and kw.get("method", "default") == "default":
+            # descend from the neighbour's certified controller only: the random start search is
+            # what a warm start along h_max makes redundant, and it dominates the design time
+            r = design(system, float(h_max), d, controller=controller, warm_start=warm_start, **{**kw, "explore": False})
+            if not getattr(r, "certified", False):
+                r = None
         if r is None:
             r = design(system, float(h_max), d, controller=controller, warm_start=warm_start, **kw)
         cert = r.certificate if r.certified else None
@@ -129,35 +135,6 @@ def warm_up() -> None:
     import cvxpy  # noqa: F401
     from ..lmi import analysis  # noqa: F401
     from .. import verify  # noqa: F401
-
-
-def _continue(system, controller, nc, h_max, d, start, kw):
-    """Descent from a certified start (the neighbour's controller at this h_max), skipping the
-    design's random start search: that search is what a warm start along h_max makes redundant,
-    and it dominates the design time. Uses the synthesis module's descent directly; returns None
-    (the caller then runs the full ``design``) when that internal interface is not as expected or
-    the options ask for something else (the paper's Algorithm 1)."""
-    if kw.get("method", "default") != "default" or (d is not None and d >= 1):
-        return None
-    try:
-        import inspect
-        from .._system import augment
-        from ..synthesis import _design as sd
-
-        if "start_cert" not in inspect.signature(sd._design_sof).parameters:
-            return None
-        dof = controller == "dof"
-        plant = augment(system, int(nc)) if dof else system
-        t0 = time.perf_counter()
-        r = sd._design_sof(system=system, plant=plant, dof=dof, h_max=h_max, d=d, gamma=None, max_iter=kw.get("max_iter"),
-                           gain_bound=kw.get("gain_bound"), gain_bound_kind=kw.get("gain_bound_kind", "spectral"),
-                           decay=kw.get("decay"), warm_F=None, progress=None, seed=kw.get("seed", 0),
-                           starts=kw.get("starts", 3), start_cert=start)
-        r.wall_time = time.perf_counter() - t0
-        r.notes.append("continued from the neighbouring h_max's controller (no random start search)")
-        return r
-    except (ImportError, AttributeError, TypeError):
-        return None
 
 
 # -- local worker processes ----------------------------------------------------------------
