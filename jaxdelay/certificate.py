@@ -10,7 +10,7 @@ import dataclasses
 import json
 import math
 import os
-import tempfile
+import secrets
 from pathlib import Path
 from typing import Any
 
@@ -219,9 +219,16 @@ def save_certificate(cert: Certificate, path: str | Path) -> Path:
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` to a temporary file beside ``path``, fsync, then rename over ``path``.
+
+    The target is never partial. The temporary name is chosen before the ``try`` and the file is
+    created inside it, so an interrupt (SIGINT, SIGTERM raised as an exception) at any point
+    still removes it; only SIGKILL can leave a stray ``.NAME.*.tmp`` beside the target.
+    """
     p = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=str(p.parent or Path(".")))
+    tmp = (p.parent if str(p.parent) else Path(".")) / f".{p.name}.{secrets.token_hex(6)}.tmp"
     try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         with os.fdopen(fd, "w") as f:
             f.write(text)
             f.flush()
