@@ -1,12 +1,11 @@
 """``jaxdelay analyze SYSTEM --gain GAIN --hmax H``: smallest certified γ for a fixed controller."""
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import click
 
-from ._common import check_writable, emit_json, nonneg_float, parse_matrix, positive_float
+from ._common import check_writable, emit_json, nonneg_float, parse_matrix, positive_float, write_out
 
 
 def read_gain(text: str):
@@ -44,7 +43,6 @@ def command(system, gain, h_max, d, gamma, largest_hmax, out, as_json):
     from .._system import load_system
     from ..errors import InputError
     from ..lmi.analysis import analyze, max_h
-    from ..certificate import save_certificate
 
     out_p = check_writable(out)
     sys_ = load_system(system)
@@ -76,12 +74,7 @@ def command(system, gain, h_max, d, gamma, largest_hmax, out, as_json):
             text = f"NOT CERTIFIED at h_max = {h_max:g}{est}\n" + "\n".join(f"  reason: {r}" for r in res.reasons)
         for n in payload["notes"]:
             text += f"\n  note: {n}"
-    if out_p is not None and cert is not None:
-        save_certificate(cert, out_p)
-        payload["out"] = str(out_p)
-        text += f"\n  certificate written to {out_p}"
-    elif out_p is not None:
-        text += "\n  no certificate written (nothing was certified)"
+    text += write_out(cert, out_p, payload)
     if as_json:
         emit_json(payload)
     else:

@@ -116,6 +116,22 @@ def parse_matrix(text: str, field: str = "--gain") -> np.ndarray:
     return M
 
 
+def write_out(cert, out_p, payload: dict) -> str:
+    """Save a verified certificate to ``--out`` (atomically); returns the lines for the terminal.
+
+    Nothing is written when nothing was certified; ``payload["out"]`` records the path otherwise.
+    """
+    if out_p is None:
+        return ""
+    if cert is None:
+        return "\n  no certificate written (nothing was certified)"
+    from ..certificate import save_certificate
+
+    save_certificate(cert, out_p)
+    payload["out"] = str(out_p)
+    return f"\n  certificate written to {out_p}"
+
+
 def positive_float(name: str):
     def cb(ctx, param, value):
         if value is None:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import click
 
-from ._common import check_writable, emit_json, nonneg_float, positive_float
+from ._common import check_writable, emit_json, nonneg_float, positive_float, write_out
 
 
 def _progress(enabled: bool):
@@ -48,7 +48,6 @@ def command(system, h_max, d, controller, nc, gamma, largest_hmax, method, max_i
     goes to stderr. Exit 0 when certified, 1 when not.
     """
     from .._system import load_system
-    from ..certificate import save_certificate
     from ..errors import InputError
     from ..synthesis import design, design_max_h
 
@@ -88,12 +87,7 @@ def command(system, h_max, d, controller, nc, gamma, largest_hmax, method, max_i
         text = f"NOT CERTIFIED ({r.status}, {r.iterations} iterations, {r.wall_time:.1f} s)" + "".join(f"\n  reason: {x}" for x in r.reasons)
     for n in r.notes:
         text += f"\n  note: {n}"
-    if out_p is not None and cert is not None:
-        save_certificate(cert, out_p)
-        payload["out"] = str(out_p)
-        text += f"\n  certificate written to {out_p}"
-    elif out_p is not None:
-        text += "\n  no certificate written (nothing was certified)"
+    text += write_out(cert, out_p, payload)
     if as_json:
         payload["log"] = r.log
         emit_json(payload)

@@ -36,6 +36,21 @@ def lmi_le(M, eps):
     return 0.5 * (M + M.T) << -eps * np.eye(k)
 
 
+def positive_definite(eps, *mats):
+    """M ⪰ εI for each Lyapunov–Krasovskii matrix given (None, i.e. no Q, is skipped)."""
+    return [M >> eps * np.eye(M.shape[0]) for M in mats if M is not None]
+
+
+def vertex_lmis(plant, F, P, Q, R, S, h_inv2, gamma2, one_minus_d, eps, shift=None):
+    """Ω̂ ⪯ −εI at every vertex of ``plant``: Theorem 1 when Q is given, else Corollary 1.
+
+    ``h_inv2`` is h_max⁻² and ``one_minus_d`` is 1 − d (Parameters or numbers), as CVX_OPS expects.
+    """
+    d = None if Q is None else 1 - one_minus_d
+    return [lmi_le(omega(plant.vertex(i), F, P, Q, R, S, h_inv2, gamma2, d, shift=shift, ops=CVX_OPS), eps)
+            for i in range(plant.n_vertices)]
+
+
 @dataclasses.dataclass
 class AnalysisResult:
     """Outcome of one fixed-gain analysis. ``gamma`` is certified only when ``certified``.
@@ -113,14 +128,8 @@ class AnalysisProblem:
         self.P, self.R, self.S = sym_var(n, "P"), sym_var(n, "R"), sym_var(n, "S")
         self.Q = sym_var(n, "Q") if rate_bound else None
         self.gamma2 = cp.Variable(nonneg=True, name="gamma2")
-        I = np.eye(n)
-        cons = [self.P >> eps * I, self.R >> eps * I, self.S >> eps * I]
-        if rate_bound:
-            cons.append(self.Q >> eps * I)
-        d_expr = None if not rate_bound else 1 - self.one_minus_d
-        for i in range(plant.n_vertices):
-            Om = omega(plant.vertex(i), self.F, self.P, self.Q, self.R, self.S, self.h_inv2, self.gamma2, d_expr, ops=CVX_OPS)
-            cons.append(lmi_le(Om, eps))
+        cons = positive_definite(eps, self.P, self.R, self.S, self.Q)
+        cons += vertex_lmis(plant, self.F, self.P, self.Q, self.R, self.S, self.h_inv2, self.gamma2, self.one_minus_d, eps)
         self.problem = cp.Problem(cp.Minimize(self.gamma2), cons)
         assert self.problem.is_dcp(dpp=True)
 

@@ -20,8 +20,7 @@ import numpy as np
 from .._system import augment, is_collapsed_to_sof
 from ..certificate import condition_name, dof_controller, sof_controller
 from ..lmi import _solvers
-from ..lmi.analysis import CVX_OPS, EPS, certify_values, lmi_le, solve_fixed_gain, sym_var
-from ..lmi.conditions import omega
+from ..lmi.analysis import EPS, certify_values, positive_definite, solve_fixed_gain, sym_var, vertex_lmis
 from ._result import DesignResult
 from ._steps import get_step
 
@@ -42,14 +41,9 @@ class Step2:
         self.gamma2 = cp.Parameter(nonneg=True, name="gamma2")
         self.P, self.R, self.S = sym_var(n, "P"), sym_var(n, "R"), sym_var(n, "S")
         self.Q = sym_var(n, "Q") if rate_bound else None
-        I = np.eye(n)
-        cons = [self.P >> eps * I, self.R >> eps * I, self.S >> eps * I]
-        if rate_bound:
-            cons.append(self.Q >> eps * I)
-        d_expr = None if not rate_bound else 1 - self.one_minus_d
-        for i in range(plant.n_vertices):
-            cons.append(lmi_le(omega(plant.vertex(i), self.F, self.P, self.Q, self.R, self.S, self.h_inv2, self.gamma2, d_expr,
-                                     shift=self.lam, ops=CVX_OPS), eps))
+        cons = positive_definite(eps, self.P, self.R, self.S, self.Q)
+        cons += vertex_lmis(plant, self.F, self.P, self.Q, self.R, self.S, self.h_inv2, self.gamma2, self.one_minus_d, eps,
+                            shift=self.lam)
         self.problem = cp.Problem(cp.Minimize(0), cons)
 
 
@@ -68,14 +62,9 @@ class Step3:
         self.lam = cp.Variable(name="lambda")
         self.R = sym_var(n, "R")
         self.Q = sym_var(n, "Q") if rate_bound else None
-        I = np.eye(n)
-        cons = [self.R >> eps * I]
-        if rate_bound:
-            cons.append(self.Q >> eps * I)
-        d_expr = None if not rate_bound else 1 - self.one_minus_d
-        for i in range(plant.n_vertices):
-            cons.append(lmi_le(omega(plant.vertex(i), self.F, self.P, self.Q, self.R, self.S, self.h_inv2, self.gamma2, d_expr,
-                                     shift=self.lam, ops=CVX_OPS), eps))
+        cons = positive_definite(eps, self.R, self.Q)  # P and S are fixed here
+        cons += vertex_lmis(plant, self.F, self.P, self.Q, self.R, self.S, self.h_inv2, self.gamma2, self.one_minus_d, eps,
+                            shift=self.lam)
         if kind == "trace":
             cons.append(cp.sum_squares(self.F) <= self.alpha)
         else:

@@ -14,7 +14,7 @@ import numpy as np
 import cvxpy as cp
 
 from .._system import System
-from ..lmi.analysis import CVX_OPS, EPS, lmi_le, sym_var
+from ..lmi.analysis import CVX_OPS, EPS, lmi_le, positive_definite, sym_var
 from ..lmi.conditions import NUMPY, block_sizes, omega
 
 
@@ -68,12 +68,8 @@ class LinearizedStep:
         self.gamma2 = cp.Variable(nonneg=True, name="gamma2")
         self.alpha = cp.Parameter(nonneg=True, name="alpha") if gain_bound_kind else None
         self.decay = decay
-        I = np.eye(n)
-        cons = [self.P >> eps * I, self.R >> eps * I, self.S >> eps * I, self.gamma2 <= self.gamma2_cap]
-        if rate_bound:
-            cons.append(self.Q >> eps * I)
+        cons = positive_definite(eps, self.P, self.R, self.S, self.Q) + [self.gamma2 <= self.gamma2_cap]
         d_expr = None if not rate_bound else 1 - self.one_minus_d
-        N = sum(block_sizes(n, q, r))
         dP, dS, dF = self.P - self.P0, self.S - self.S0, self.F - self.F0
         for i in range(plant.n_vertices):
             v = plant.vertex(i)
