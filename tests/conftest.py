@@ -7,3 +7,25 @@ jax.config.update("jax_enable_x64", True)
 from jaxdelay.cli._common import enable_compile_cache
 
 enable_compile_cache()
+
+
+import pytest
+
+
+@pytest.fixture
+def cli(capsys):
+    """Run ``jaxdelay ARGS...`` in-process: returns (exit code, stdout, stderr).
+
+    Takes the arguments as separate values or as one list; each is passed as ``str``.
+    """
+    from jaxdelay.cli import main
+
+    def run(*args):
+        if len(args) == 1 and isinstance(args[0], (list, tuple)):
+            args = args[0]
+        with pytest.raises(SystemExit) as e:
+            main([str(a) for a in args])
+        out, err = capsys.readouterr()
+        return e.value.code, out, err
+
+    return run

@@ -4,40 +4,32 @@ from pathlib import Path
 
 import pytest
 
-from jaxdelay.cli import main
 
 CERTS = Path(__file__).resolve().parents[1] / "jaxdelay" / "data" / "certificates"
 GAIN3 = "[[-0.3704, -1.2470]]"
 
 
-def run(capsys, *args):
-    with pytest.raises(SystemExit) as e:
-        main(list(args))
-    out, err = capsys.readouterr()
-    return e.value.code, out, err
-
-
-def test_analyze_json_out_then_verify(capsys, tmp_path):
+def test_analyze_json_out_then_verify(cli, capsys, tmp_path):
     cert = tmp_path / "c.json"
-    code, out, err = run(capsys, "analyze", "paper:3", "--gain", GAIN3, "--hmax", "0.5", "--json", "--out", str(cert))
+    code, out, err = cli("analyze", "paper:3", "--gain", GAIN3, "--hmax", "0.5", "--json", "--out", str(cert))
     assert code == 0
     data = json.loads(out)  # exactly one JSON object on stdout
     assert data["certified"] is True and 2.6 < data["gamma"] < 2.75
-    code, out, _ = run(capsys, "verify", "paper:3", str(cert), "--json")
+    code, out, _ = cli("verify", "paper:3", str(cert), "--json")
     v = json.loads(out)
     assert code == 0 and v["certified"] is True and v["reasons"] == []
     assert v["gamma"] == pytest.approx(data["gamma"], rel=0, abs=0)
 
 
-def test_analyze_gain_from_certificate_file(capsys, tmp_path):
-    code, out, _ = run(capsys, "analyze", "paper:3", "--gain", str(CERTS / "paper3_sof.json"), "--hmax", "0.5", "--json")
+def test_analyze_gain_from_certificate_file(cli, capsys, tmp_path):
+    code, out, _ = cli("analyze", "paper:3", "--gain", str(CERTS / "paper3_sof.json"), "--hmax", "0.5", "--json")
     assert code == 0 and json.loads(out)["certified"]
 
 
-def test_not_certified_exit_1(capsys):
-    code, out, _ = run(capsys, "analyze", "paper:2", "--gain", "[[-151.5769, 36.6976]]", "--hmax", "0.51", "--json")
+def test_not_certified_exit_1(cli, capsys):
+    code, out, _ = cli("analyze", "paper:2", "--gain", "[[-151.5769, 36.6976]]", "--hmax", "0.51", "--json")
     assert code == 1 and json.loads(out)["certified"] is False and json.loads(out)["gamma"] is None
-    code, out, _ = run(capsys, "verify", "paper:2", str(CERTS / "paper2_sof.json"), "--json")
+    code, out, _ = cli("verify", "paper:2", str(CERTS / "paper2_sof.json"), "--json")
     v = json.loads(out)
     assert code == 1 and v["certified"] is False and v["reasons"]
 
@@ -52,20 +44,20 @@ def test_not_certified_exit_1(capsys):
     (["verify", "paper:3", "/nonexistent.json"], "not found"),
     (["analyze", "paper:3", "--hmax", "0.5"], "--gain"),
 ])
-def test_bad_input_exit_2_one_line(capsys, args, fragment):
-    code, out, err = run(capsys, *args)
+def test_bad_input_exit_2_one_line(cli, capsys, args, fragment):
+    code, out, err = cli(*args)
     assert code == 2 and out == ""
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and fragment in lines[0]
     assert "Traceback" not in err
 
 
-def test_rate_bound_at_least_one_falls_back(capsys):
-    code, out, _ = run(capsys, "analyze", "paper:3", "--gain", GAIN3, "--hmax", "0.5", "--d", "1.5", "--json")
+def test_rate_bound_at_least_one_falls_back(cli, capsys):
+    code, out, _ = cli("analyze", "paper:3", "--gain", GAIN3, "--hmax", "0.5", "--d", "1.5", "--json")
     data = json.loads(out)
     assert code == 0 and data["condition"] == "corollary1" and any("Corollary 1" in n for n in data["notes"])
 
 
-def test_help_explains_flags(capsys):
-    code, out, _ = run(capsys, "analyze", "--help")
+def test_help_explains_flags(cli, capsys):
+    code, out, _ = cli("analyze", "--help")
     assert code == 0 and "--hmax" in out and "Theorem 1" in out and "--largest-hmax" in out

@@ -37,13 +37,6 @@ def has_command(name):
     return importlib.util.find_spec(f"jaxdelay.cli._{name}") is not None
 
 
-def run(capsys, *args):
-    with pytest.raises(SystemExit) as e:
-        main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return e.value.code, out, err
-
-
 def assert_one_line_error(code, out, err, *fragments):
     assert code == 2, (code, err)
     assert "Traceback" not in err and "Traceback" not in out
@@ -183,31 +176,31 @@ def _resolve(x, files):
 
 
 @pytest.mark.parametrize("cmd, args, frags", cases())
-def test_cli_bad_input_exit_2_one_line(capsys, files, cmd, args, frags):
+def test_cli_bad_input_exit_2_one_line(cli, capsys, files, cmd, args, frags):
     if cmd != "bogus" and not has_command(cmd):
         pytest.skip(f"command {cmd!r} not in this checkout yet")
     argv = ([cmd] if cmd != "bogus" else ["bogus"]) + [_resolve(a, files) for a in args]
-    code, out, err = run(capsys, *argv)
+    code, out, err = cli(*argv)
     assert_one_line_error(code, out, err, *(_resolve(f, files) for f in frags))
     assert out == ""
 
 
-def test_unwritable_folder(capsys, files, monkeypatch):
+def test_unwritable_folder(cli, capsys, files, monkeypatch):
     """Tests run as root here, where chmod cannot make a folder unwritable: os.access is patched."""
     real = os.access
     target = str(files["dir"] / "ro")
     os.mkdir(target)
     monkeypatch.setattr(os, "access", lambda p, m, *a, **k: False if str(p) == target else real(p, m, *a, **k))
-    code, out, err = run(capsys, "analyze", "paper:2", "--gain", GAIN2, "--hmax", "0.5", "--out", f"{target}/c.json")
+    code, out, err = cli("analyze", "paper:2", "--gain", GAIN2, "--hmax", "0.5", "--out", f"{target}/c.json")
     assert_one_line_error(code, out, err, "--out", "not writable", target)
 
 
-def test_debug_shows_traceback(capsys, files):
+def test_debug_shows_traceback(cli, capsys, files):
     with pytest.raises(InputError):
         main(["--debug", "verify", "paper:3", str(files["truncated.json"])])
 
 
-def test_theorem1_with_d_at_least_one_is_said(capsys, tmp_path):
+def test_theorem1_with_d_at_least_one_is_said(cli, capsys, tmp_path):
     """A theorem1 certificate with d ≥ 1 is checked, with a note that it is no stronger than Corollary 1."""
     r = analyze(load_system("paper:3"), np.array([[-0.3704, -1.2470]]), 0.5)
     assert r.certified and r.condition == "corollary1"
@@ -215,7 +208,7 @@ def test_theorem1_with_d_at_least_one_is_said(capsys, tmp_path):
     Q = (1e-9 * np.eye(4)).tolist()
     p = tmp_path / "c.json"
     p.write_text(json.dumps(dict(r.certificate.to_dict(), condition="theorem1", d=1.5, Q=Q)))
-    code, out, err = run(capsys, "verify", "paper:3", p, "--json")
+    code, out, err = cli("verify", "paper:3", p, "--json")
     data = json.loads(out)
     assert code == 0 and any("no stronger than Corollary 1" in n for n in data["notes"])
 
@@ -390,14 +383,14 @@ def test_fuzz_certificate_structure_then_verify(kind, data, value, delete):
 @FUZZ
 @given(st.sampled_from(["paper3_sof.json", "paper1_dof.json"]), st.integers(0, 4000), st.integers(0, 4000),
        st.sampled_from(list('[]{},:"-.e0') + ["NaN", "Infinity", "1e999", "null"]))
-def test_fuzz_certificate_file_through_cli(capsys, tmp_path_factory, name, cut, pos, junk):
+def test_fuzz_certificate_file_through_cli(cli, capsys, tmp_path_factory, name, cut, pos, junk):
     """Truncated or corrupted certificate files through `jaxdelay verify`: exit 0, 1 or 2, never 3."""
     text = (CERTS / name).read_text()
     d = tmp_path_factory.mktemp("fz")
     for i, t in enumerate((text[: cut % len(text)], text[: pos % len(text)] + junk + text[pos % len(text) + 1:])):
         p = d / f"c{i}.json"
         p.write_text(t)
-        code, out, err = run(capsys, "verify", f"paper:{name[5]}", p)
+        code, out, err = cli("verify", f"paper:{name[5]}", p)
         assert code in (1, 2), err
         assert "Traceback" not in err and "internal error" not in err
         if code == 2:

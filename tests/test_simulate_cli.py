@@ -1,11 +1,9 @@
 """``jaxdelay simulate``: runs on SOF and DOF certificates, JSON keys, plot file, bad input exits 2."""
 import json
-import math
 
 import numpy as np
 import pytest
 
-from jaxdelay.cli import main
 
 SOF = {"format": "jaxdelay.certificate/1", "condition": "corollary1", "h_max": 0.51, "d": None, "gamma": 2.09,
        "controller": {"kind": "sof", "F": [[-7.1, 0.45]]}, "P": [[1, 0], [0, 1]], "Q": None, "R": [[1, 0], [0, 1]], "S": [[1, 0], [0, 1]]}
@@ -16,18 +14,11 @@ DOF = {"format": "jaxdelay.certificate/1", "condition": "corollary2", "h_max": 0
        "P": I3, "Q": None, "R": I3, "S": I3}
 
 
-def run(args, capsys):
-    with pytest.raises(SystemExit) as e:
-        main(args)
-    out = capsys.readouterr()
-    return e.value.code, out.out, out.err
-
-
-def test_sof_json_and_plot(tmp_path, capsys):
+def test_sof_json_and_plot(tmp_path, cli, capsys):
     c = tmp_path / "c.json"
     c.write_text(json.dumps(SOF))
     png = tmp_path / "r.png"
-    code, out, err = run(["simulate", "paper:2", str(c), "--T", "5", "--dt", "0.01", "--profile", "constant", "--plot", str(png), "--json"], capsys)
+    code, out, err = cli(["simulate", "paper:2", str(c), "--T", "5", "--dt", "0.01", "--profile", "constant", "--plot", str(png), "--json"])
     assert code == 0, err
     res = json.loads(out)
     assert res["gamma_certified"] == 2.09 and res["measured_is_lower_bound"] is True
@@ -38,38 +29,38 @@ def test_sof_json_and_plot(tmp_path, capsys):
     assert res["norm_w"] == pytest.approx(1.0, abs=1e-9)
 
 
-def test_dof_equals_contained_sof(tmp_path, capsys):
+def test_dof_equals_contained_sof(tmp_path, cli, capsys):
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     a.write_text(json.dumps(SOF))
     b.write_text(json.dumps(DOF))
     common = ["--T", "5", "--dt", "0.01", "--profile", "sawtooth", "--no-plot", "--json"]
-    ra = json.loads(run(["simulate", "paper:2", str(a), *common], capsys)[1])
-    rb = json.loads(run(["simulate", "paper:2", str(b), *common], capsys)[1])
+    ra = json.loads(cli(["simulate", "paper:2", str(a), *common])[1])
+    rb = json.loads(cli(["simulate", "paper:2", str(b), *common])[1])
     assert rb["controller"] == "dof"
     assert rb["l2_gain_measured"] == pytest.approx(ra["l2_gain_measured"], rel=1e-10)
 
 
-def test_bad_input_exits_2(tmp_path, capsys):
+def test_bad_input_exits_2(tmp_path, cli, capsys):
     c = tmp_path / "c.json"
     c.write_text(json.dumps(SOF))
-    code, out, err = run(["simulate", "paper:2", str(c), "--dt", "-1"], capsys)
+    code, out, err = cli(["simulate", "paper:2", str(c), "--dt", "-1"])
     assert code == 2 and err.startswith("error:") and "--dt" in err and len(err.strip().splitlines()) == 1
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(SOF | {"controller": {"kind": "sof", "F": [[1.0, 2.0, 3.0]]}}))
-    code, out, err = run(["simulate", "paper:2", str(bad), "--no-plot"], capsys)
+    code, out, err = cli(["simulate", "paper:2", str(bad), "--no-plot"])
     assert code == 2 and "controller" in err and "1×2" in err
-    code, out, err = run(["simulate", "paper:2", str(tmp_path / "missing.json")], capsys)
+    code, out, err = cli(["simulate", "paper:2", str(tmp_path / "missing.json")])
     assert code == 2 and "not found" in err
 
 
-def test_polytopic_switching_and_exit_code(tmp_path, capsys):
+def test_polytopic_switching_and_exit_code(tmp_path, cli, capsys):
     # paper:1 has two vertices; a made-up certificate with a small γ is contradicted: exit 1
     cert = {"format": "jaxdelay.certificate/1", "condition": "theorem1", "h_max": 0.5, "d": 0.5, "gamma": 0.05,
             "controller": {"kind": "sof", "F": [[-1.0, -1.0]]}, "P": [[1, 0], [0, 1]], "Q": [[1, 0], [0, 1]],
             "R": [[1, 0], [0, 1]], "S": [[1, 0], [0, 1]]}
     c = tmp_path / "c.json"
     c.write_text(json.dumps(cert))
-    code, out, err = run(["simulate", "paper:1", str(c), "--T", "5", "--dt", "0.01", "--no-plot", "--json"], capsys)
+    code, out, err = cli(["simulate", "paper:1", str(c), "--T", "5", "--dt", "0.01", "--no-plot", "--json"])
     res = json.loads(out)
     assert res["n_vertices"] == 2 and res["profile_slope"] == 0.5
     assert res["exceeds_certificate"] is (res["l2_gain_measured"] > 0.05 * 1.01)

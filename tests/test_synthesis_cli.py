@@ -5,20 +5,12 @@ import pytest
 
 from jaxdelay import load_system
 from jaxdelay.certificate import load_certificate
-from jaxdelay.cli import main
 from jaxdelay.verify import verify
 
 
-def _run(args, capsys):
-    with pytest.raises(SystemExit) as e:
-        main(args)
-    out = capsys.readouterr()
-    return e.value.code, out.out, out.err
-
-
-def test_design_json_and_out(tmp_path, capsys):
+def test_design_json_and_out(tmp_path, cli, capsys):
     cert = tmp_path / "c.json"
-    code, out, err = _run(["design", "paper:2", "--hmax", "0.3", "--max-iter", "6", "--json", "--out", str(cert)], capsys)
+    code, out, err = cli(["design", "paper:2", "--hmax", "0.3", "--max-iter", "6", "--json", "--out", str(cert)])
     assert code == 0
     res = json.loads(out)  # one JSON object on stdout, nothing else
     assert res["certified"] is True and {"gamma", "iterations", "controller"} <= set(res)
@@ -35,12 +27,12 @@ def test_design_json_and_out(tmp_path, capsys):
     ["design", "paper:2", "--hmax", "0"],
     ["design", "paper:9", "--hmax", "0.3"],
 ])
-def test_bad_input_exits_2(args, capsys):
-    code, out, err = _run(args, capsys)
+def test_bad_input_exits_2(args, cli, capsys):
+    code, out, err = cli(args)
     assert code == 2 and err.startswith("error:") and "Traceback" not in err
 
 
-def test_unreachable_gamma_exits_1(capsys):
+def test_unreachable_gamma_exits_1(cli, capsys):
     # Example 2 has D_zw = [1, 1]': no controller reaches γ < √2 (the feedthrough at ω → ∞)
-    code, out, err = _run(["design", "paper:2", "--hmax", "0.3", "--gamma", "1.0", "--max-iter", "3", "--quiet", "--json"], capsys)
+    code, out, err = cli(["design", "paper:2", "--hmax", "0.3", "--gamma", "1.0", "--max-iter", "3", "--quiet", "--json"])
     assert code == 1 and json.loads(out)["certified"] is False
