@@ -46,14 +46,45 @@ def test_every_function_agrees_with_its_numpy_baseline():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="open bug: batched hinf_norm_range underestimates the peak at single delays of a few loops "
-                   "(5 of these 1000; also seen at n = 2 in the bench); the unbatched jitted call is right")
-def test_hinf_norm_range_matches_numpy_on_1000_loops_of_n4():
+@pytest.mark.parametrize("n", [2, 4])
+def test_hinf_norm_range_matches_numpy_on_1000_loops(n):
+    """Was 5 of 1000 loops up to 2× low at n = 4 (4 at n = 2): repeated grid frequencies and
+    local maxima taken against recomputed shifted copies (jaxdelay/batched/_common.local_maxima)."""
     from jaxdelay.batched import hinf_norm_range
 
-    d = al.loops(1000, 4)
+    d = al.loops(1000, n)
     g = np.asarray(hinf_norm_range(d["A"], d["Ah"], d["B"], d["C"], d["D"], al.DELAYS))
     ref = nb.hinf_norm_range(d["A"], d["Ah"], d["B"], d["C"], d["D"], al.DELAYS)
     assert np.array_equal(np.isinf(g), np.isinf(ref))
     fin = np.isfinite(ref)
     assert np.max(np.abs(g[fin] / ref[fin] - 1)) < 1e-8
+
+
+def test_hinf_norm_range_of_a_loop_is_the_same_in_a_batch_and_alone():
+    """Loop 301 of the bench's 4-state set: alone 1.86118 at h = 0.45, and before the fix 1.00365
+    in any batch of two or more (its resonance frequency sat twice on the grid, and the fused
+    comparison with recomputed neighbours dropped both copies). Reference: the NumPy baseline of
+    the same algorithm, and the same call on the loop alone; tolerance 1e-10 relative."""
+    from jaxdelay.batched import hinf_norm_range
+
+    d = al.loops(1000, 4)
+    pick = lambda idx: [d[k][idx] for k in ("A", "Ah", "B", "C", "D")]
+    alone = np.asarray(hinf_norm_range(*pick([301]), al.DELAYS))[0]
+    pair = np.asarray(hinf_norm_range(*pick([301, 301]), al.DELAYS))
+    ref = nb.hinf_norm_range(*pick([301]), al.DELAYS)[0]
+    assert np.max(np.abs(pair / alone - 1)) < 1e-10
+    assert np.max(np.abs(alone / ref - 1)) < 1e-10 and abs(alone[9] - 1.8611799) < 1e-6
+
+
+def test_local_maxima_keeps_one_of_two_equal_neighbours_and_the_grid_has_no_repeats():
+    import jax.numpy as jnp
+    from jaxdelay.batched._common import frequency_grid, local_maxima
+
+    v = jnp.array([[0.0, 1.0, 1.0, 0.5, 2.0, 2.0, 2.0], [3.0, 1.0, 1.0, 1.0, 0.0, 4.0, 4.0]])
+    got = np.asarray(local_maxima(v))
+    assert got.tolist() == [[False, True, True, False, True, True, True], [True, False, True, True, False, True, True]]
+    # a peak is never lost: the row maximum is always a local maximum
+    assert all(got[i, int(np.argmax(np.asarray(v[i])))] for i in range(2))
+    base = jnp.logspace(-3, 2, 50)
+    w = np.asarray(frequency_grid(base, jnp.array([1.5, 1.5, 0.0, jnp.nan, jnp.inf, 1.5])))
+    assert w[0] == 0.0 and np.all(np.diff(w) > 0) and w.shape == (57,)

@@ -55,3 +55,35 @@ def chunked_map(fn, args, chunk: int):
     grouped = [x.reshape((k, size) + x.shape[1:]) for x in padded]
     out = jax.lax.map(lambda xs: jax.vmap(fn)(*xs), grouped)
     return jax.tree_util.tree_map(lambda y: y.reshape((k * size,) + y.shape[2:])[:b], out)
+
+
+def frequency_grid(base, extra):
+    """Sorted frequencies 0, ``base`` (k,) and ``extra`` (e,), every point distinct.
+
+    ``extra`` holds the frequencies where a peak is expected (imaginary parts of roots, crossing
+    frequencies): a conjugate pair gives the same frequency twice and a real root gives 0, which is
+    on the grid already. Repeated points made exact ties at exactly the peaks that matter; extra
+    points are therefore moved to 0.5·base[0] when not finite and positive, and the k-th is scaled
+    by 1 + 1e-6·k so no two coincide.
+    """
+    dt = base.dtype
+    extra = jnp.asarray(extra, dt)
+    extra = jnp.where(jnp.isfinite(extra) & (extra > 0), extra, 0.5 * base[0])
+    extra = extra * (1.0 + 1e-6 * jnp.arange(1, extra.shape[-1] + 1, dtype=dt))
+    return jnp.sort(jnp.concatenate([jnp.zeros((1,), dt), base, extra]))
+
+
+def local_maxima(v):
+    """Where ``v`` (..., G) is ≥ both neighbours along its last axis (the ends compare with −∞).
+
+    From the differences v[i+1] − v[i], each computed once and used for both of its points, so two
+    equal neighbours cannot both fail the test. Comparing ``v`` with padded shifted copies of itself
+    can: XLA fuses the copies and recomputes v at the shifted index, in another vector lane, and
+    the recomputed value may differ in the last bit. On the CPU (jaxlib 0.10.2) that dropped the
+    peak of a resonance whose frequency sat twice on the grid, for a few systems of a batch
+    (the same system alone was right): :func:`hinf_norm_range` was up to 2× low on 5 of 1000
+    4-state loops.
+    """
+    dv = jnp.diff(v, axis=-1)
+    edge = jnp.ones(v.shape[:-1] + (1,), bool)
+    return jnp.concatenate([edge, dv >= 0], axis=-1) & jnp.concatenate([dv <= 0, edge], axis=-1)

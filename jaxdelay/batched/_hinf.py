@@ -14,7 +14,8 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
-from ._common import batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype, float_dtype
+from ._common import (batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype, float_dtype,
+                      frequency_grid, local_maxima)
 from ._roots import rightmost_roots
 from ._linalg import sigma_max as largest_sv, solve as small_solve
 
@@ -43,16 +44,12 @@ def _peak_one(A, Ah, B, C, D, h, roots, grid, candidates, rounds, zoom):
     scale = 1.0 + jnp.linalg.norm(A) + jnp.linalg.norm(Ah)
     sg = jax.lax.stop_gradient
     base = sg(scale) * jnp.logspace(DECADES[0], DECADES[1], grid, dtype=fdt)
-    rf = jnp.abs(sg(roots).imag)
-    rf = jnp.where(jnp.isfinite(rf), rf, 0.0)
-    w = jnp.sort(jnp.concatenate([jnp.zeros((1,), fdt), base, rf]))
+    w = frequency_grid(base, jnp.abs(sg(roots).imag))
     A_, Ah_, B_, C_, D_, h_ = (sg(x) for x in (A, Ah, B, C, D, h))
     f = lambda ww: sigma_max(A_, Ah_, B_, C_, D_, h_, ww)
     vals = f(w)
     vals = jnp.where(jnp.isfinite(vals), vals, -1.0)
-    left = jnp.concatenate([jnp.full((1,), -1.0, fdt), vals[:-1]])
-    right = jnp.concatenate([vals[1:], jnp.full((1,), -1.0, fdt)])
-    localmax = (vals >= left) & (vals >= right)
+    localmax = local_maxima(vals)
     _, idx = jax.lax.top_k(jnp.where(localmax, vals, -2.0), candidates)
     lo = w[jnp.maximum(idx - 1, 0)]
     hi = w[jnp.minimum(idx + 1, w.shape[0] - 1)]

@@ -17,7 +17,8 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
-from ._common import batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype, float_dtype
+from ._common import (batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype, float_dtype,
+                      frequency_grid, local_maxima)
 from ._hinf import DECADES, GRID, ROUNDS, ZOOM
 from ._linalg import sigma_max as largest_sv, solve as small_solve
 from ._margin import DEFAULT_NEWTON, _margin_one
@@ -42,9 +43,7 @@ def _resolvent_base(A, w):
 def _grid(A, Ah, omega_c, ev0, grid):
     scale = 1.0 + jnp.linalg.norm(A) + jnp.linalg.norm(Ah)
     base = scale * jnp.logspace(DECADES[0], DECADES[1], grid, dtype=A.dtype)
-    extra = jnp.concatenate([jnp.abs(ev0.imag), omega_c[None]]).astype(A.dtype)
-    extra = jnp.where(jnp.isfinite(extra), extra, 0.0)
-    return jnp.sort(jnp.concatenate([jnp.zeros((1,), A.dtype), base, extra]))
+    return frequency_grid(base, jnp.concatenate([jnp.abs(ev0.imag), omega_c[None]]).astype(A.dtype))
 
 
 def _zoom(f, lo, hi, w0, v0, rounds, zoom):
@@ -76,10 +75,7 @@ def _range_one(A, Ah, B, C, D, delays, grid, candidates, rounds, zoom, newton):
     E = _resolvent_base(A_, w)                                              # (G, n, n), shared
     vals = _sigma(E[None], Ah_, B_, C_, D_, w[None, :], h_[:, None])       # (H, G)
     vals = jnp.where(jnp.isfinite(vals), vals, -1.0)
-    pad = jnp.full(vals.shape[:-1] + (1,), -1.0, vals.dtype)
-    left = jnp.concatenate([pad, vals[:, :-1]], axis=1)
-    right = jnp.concatenate([vals[:, 1:], pad], axis=1)
-    local = (vals >= left) & (vals >= right)
+    local = local_maxima(vals)
     v0, idx = jax.lax.top_k(jnp.where(local, vals, -2.0), candidates)     # (H, c)
     lo, hi = w[jnp.maximum(idx - 1, 0)], w[jnp.minimum(idx + 1, w.shape[0] - 1)]
     f = lambda pts: _sigma(_resolvent_base(A_, pts), Ah_, B_, C_, D_, pts, h_[:, None, None])

@@ -93,8 +93,13 @@ def pencil(A, Ah):
     top = jnp.linalg.solve(Y2[:ns, :ns], jnp.concatenate([Y0[:ns, :ns], Y1[:ns, ns:]], axis=1))
     if ns == n * n:                                   # n = 1: no antisymmetric part
         return -top
+    # The second factorisation waits for the first (an optimisation barrier, no copy): two
+    # independent batched LAPACK factorisations can run at once on XLA's CPU pool, each splitting
+    # its batch over the same pool and waiting for it, which deadlocks a pool of two threads
+    # (jaxlib 0.10.2, jax::ParallelBatchMap; see jaxdelay/_xla.py).
+    top, Y2a = jax.lax.optimization_barrier((top, Y2[ns:, ns:]))
     rhs = jnp.concatenate([jnp.zeros_like(Y1[ns:, :ns]), Y0[ns:, ns:]], axis=1) - Y1[ns:, :ns] @ top
-    return -jnp.concatenate([top, jnp.linalg.solve(Y2[ns:, ns:], rhs)], axis=0)
+    return -jnp.concatenate([top, jnp.linalg.solve(Y2a, rhs)], axis=0)
 
 
 def _candidates(A, Ah, lam, X):

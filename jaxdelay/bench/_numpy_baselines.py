@@ -122,6 +122,19 @@ def sigma_max(A, Ah, B, C, D, h, w):
     return np.linalg.svd(Hm, compute_uv=False)[..., 0]
 
 
+def _frequency_grid(base, extra):
+    """:func:`jaxdelay.batched._common.frequency_grid` for a batch: base (b, k), extra (b, e)."""
+    extra = np.where(np.isfinite(extra) & (extra > 0), extra, 0.5 * base[:, :1])
+    extra = extra * (1.0 + 1e-6 * np.arange(1, extra.shape[-1] + 1))
+    return np.sort(np.concatenate([np.zeros((base.shape[0], 1)), base, extra], axis=1), axis=1)
+
+
+def _local_maxima(v):
+    dv = np.diff(v, axis=-1)
+    edge = np.ones(v.shape[:-1] + (1,), bool)
+    return np.concatenate([edge, dv >= 0], axis=-1) & np.concatenate([dv <= 0, edge], axis=-1)
+
+
 def hinf_norm(A, Ah, B, C, D, h):
     """Same algorithm as :func:`jaxdelay.hinf_norm` (grid + root frequencies + zoom), in NumPy."""
     b = A.shape[0]
@@ -129,14 +142,10 @@ def hinf_norm(A, Ah, B, C, D, h):
     alpha = roots.real[:, 0]
     scale = 1.0 + np.linalg.norm(A, axis=(-2, -1)) + np.linalg.norm(Ah, axis=(-2, -1))
     base = scale[:, None] * np.logspace(H.DECADES[0], H.DECADES[1], H.GRID)[None]
-    rf = np.abs(roots.imag)
-    rf = np.where(np.isfinite(rf), rf, 0)
-    w = np.sort(np.concatenate([np.zeros((b, 1)), base, rf], axis=1), axis=1)
+    w = _frequency_grid(base, np.abs(roots.imag))
     vals = sigma_max(A, Ah, B, C, D, h, w)
     vals = np.where(np.isfinite(vals), vals, -1.0)
-    left = np.concatenate([np.full((b, 1), -1.0), vals[:, :-1]], 1)
-    right = np.concatenate([vals[:, 1:], np.full((b, 1), -1.0)], 1)
-    cand = np.where((vals >= left) & (vals >= right), vals, -2.0)
+    cand = np.where(_local_maxima(vals), vals, -2.0)
     idx = np.argsort(-cand, axis=1)[:, :H.CANDIDATES]
     lo = np.take_along_axis(w, np.maximum(idx - 1, 0), 1)
     hi = np.take_along_axis(w, np.minimum(idx + 1, w.shape[1] - 1), 1)
@@ -314,14 +323,11 @@ def _range_chunk(A, Ah, B, C, D, d, R):
     ev0 = np.linalg.eigvals(A + Ah)
     scale = 1.0 + np.linalg.norm(A, axis=(-2, -1)) + np.linalg.norm(Ah, axis=(-2, -1))
     base = scale[:, None] * np.logspace(R.DECADES[0], R.DECADES[1], R.GRID)
-    extra = np.concatenate([np.abs(ev0.imag), np.where(np.isfinite(wc), wc, 0.0)[:, None]], axis=1)
-    w = np.sort(np.concatenate([np.zeros((b, 1)), base, extra], axis=1), axis=1)       # (b, G)
+    w = _frequency_grid(base, np.concatenate([np.abs(ev0.imag), wc[:, None]], axis=1))   # (b, G)
     hh = np.broadcast_to(d[None, :, None], (b, len(d), w.shape[1]))
     vals = _sigma_wh(A, Ah, B, C, D, np.broadcast_to(w[:, None], hh.shape), hh)       # (b, H, G)
     vals = np.where(np.isfinite(vals), vals, -1.0)
-    pad = np.full(vals.shape[:-1] + (1,), -1.0)
-    left, right = np.concatenate([pad, vals[..., :-1]], -1), np.concatenate([vals[..., 1:], pad], -1)
-    cand = np.where((vals >= left) & (vals >= right), vals, -2.0)
+    cand = np.where(_local_maxima(vals), vals, -2.0)
     idx = np.argsort(-cand, axis=-1)[..., :R.CANDIDATES]                               # (b, H, c)
     wb = np.broadcast_to(w[:, None], vals.shape)
     lo = np.take_along_axis(wb, np.maximum(idx - 1, 0), -1)
