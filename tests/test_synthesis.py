@@ -205,3 +205,41 @@ def test_uncontrollable_unstable_plant_is_an_infeasible_start():
         r = design(s, 0.2, explore=explore)
         assert not r.certified and r.status == "infeasible_start" and r.certificate is None
         assert r.reasons[0].endswith(why) if not explore else why in r.reasons[0]
+
+
+@pytest.mark.parametrize("kw", [dict(max_iter=6, starts=2), dict(controller="dof", nc=1, max_iter=4, starts=1),
+                                dict(condition="wirtinger", max_iter=2, starts=1), dict(method="paper", gamma=4.0, max_iter=40)],
+                         ids=["sof", "dof", "wirtinger", "paper"])
+def test_reported_sdp_solves_are_the_solves_made(ex2, monkeypatch, kw):
+    """sdp_solves is the number of SDPs the design really solved: every one goes through
+    lmi._solvers.solve, counted here independently (the starts, ray search, descent, polish and, for
+    DOF, the SOF stage; for a non-paper condition also its paper-condition start)."""
+    from jaxdelay.lmi import _solvers
+    calls = {"sdp": 0, "attempts": 0}
+    real = _solvers.solve
+
+    def counting(problem, *a, **k):
+        status, attempts = real(problem, *a, **k)
+        calls["sdp"] += 1
+        calls["attempts"] += len(attempts)
+        return status, attempts
+
+    monkeypatch.setattr(_solvers, "solve", counting)
+    r = design(ex2, 0.3, **kw)
+    assert r.certified, r.reasons
+    assert calls["sdp"] > 0 and r.sdp_solves == calls["sdp"] and r.solves.calls == calls["attempts"]
+    assert r.to_dict()["sdp_solves"] == calls["sdp"]
+
+
+def test_design_max_h_sums_the_solves_of_its_designs(ex2, monkeypatch):
+    from jaxdelay.lmi import _solvers
+    n = [0]
+    real = _solvers.solve
+
+    def counting(*a, **k):
+        n[0] += 1
+        return real(*a, **k)
+
+    monkeypatch.setattr(_solvers, "solve", counting)
+    r = design_max_h(ex2, 2.5, None, h_start=0.3, rtol=0.2, max_iter=3, starts=1)
+    assert r.certified and r.sdp_solves == n[0] > 0

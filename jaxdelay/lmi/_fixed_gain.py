@@ -20,7 +20,7 @@ from .._search import largest_h
 from .._system import System, augment, dof_to_Fbar, gain_shape_error
 from ..certificate import Certificate, dof_controller, sof_controller
 from ..errors import InputError
-from ..types import Controller
+from ..types import Controller, SolveCount
 from . import _solvers
 from ._balancing import back_transform, balancing_transform, condition_number, lyapunov_guess, transform_system
 from ._builders import EPS, get_problem
@@ -109,9 +109,10 @@ def resolve_condition(condition, dof: bool, d: float | None):
 
 
 class FixedGainSolve(NamedTuple):
-    """What :func:`solve_fixed_gain` returns (it unpacks as the 9-tuple it used to be): the best
+    """What :func:`solve_fixed_gain` returns (its first nine fields unpack as the 9-tuple it used to be): the best
     verified certificate or None, its report, the reasons when none, the last solver status and
-    name, every solver attempt, the solver's smallest γ (an estimate), solve time and notes."""
+    name, every solver attempt, the solver's smallest γ (an estimate), solve time and notes; ``count``
+    the SDPs solved (one per balancing round) and their solver calls."""
 
     cert: Certificate | None
     report: "VerificationReport | None"
@@ -122,6 +123,7 @@ class FixedGainSolve(NamedTuple):
     gamma_solver: float | None
     solve_time: float
     notes: list
+    count: SolveCount
 
 
 @dataclasses.dataclass(frozen=True)
@@ -254,7 +256,7 @@ def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=Non
     :func:`transform_system`). The best verified certificate (smallest γ) wins.
     """
     best = None  # (cert, report)
-    all_attempts, notes = [], []
+    all_attempts, notes, count = [], [], SolveCount()
     last_reasons, status, solver, g_solver = ["no solve"], "no_solve", None, None
     condition = cond if isinstance(cond, Condition) else get_condition(cond, dof=ctrl.get("kind") == "dof", d=d)
     for k in range(max(1, rounds)):
@@ -263,6 +265,7 @@ def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=Non
         status, attempts, vals = _solve_round(plant, condition, eps, T, F, h_max, d,
                                               chain if (chain is not None or k in (0, rounds - 1)) else ("CLARABEL",))
         all_attempts += attempts
+        count.add(attempts)
         solver = attempts[-1].solver if attempts else None
         if status in _solvers.INFEASIBLE:
             # a solver's status proves nothing: say what happened, not "infeasible"
@@ -282,8 +285,8 @@ def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=Non
             break
     solve_time = sum(a.solve_time for a in all_attempts if math.isfinite(a.solve_time))
     if best is not None:
-        return FixedGainSolve(best[0], best[1], [], status, solver, all_attempts, g_solver, solve_time, notes)
-    return FixedGainSolve(None, None, last_reasons, status, solver, all_attempts, g_solver, solve_time, notes)
+        return FixedGainSolve(best[0], best[1], [], status, solver, all_attempts, g_solver, solve_time, notes, count)
+    return FixedGainSolve(None, None, last_reasons, status, solver, all_attempts, g_solver, solve_time, notes, count)
 
 
 def _solve_round(plant, condition, eps, T, F, h_max, d, chain):

@@ -167,7 +167,6 @@ def _upward(spec, store, ex, offers):
     cols = store.columns()
     res = run_all([(fixed_gain_column, (spec.system, src.controller, spec.h_max[k[1]], spec.d[k[0]], [], spec.solvers))
                    for k, _, src in offers])
-    solves = sum(int(r.get("sdp_solves") or 0) for r in res)
     better = {}
     for (k, b, src), r in zip(offers, res):
         g, own = r.get("gamma_star"), cols[k]["gamma_star"]
@@ -177,11 +176,15 @@ def _upward(spec, store, ex, offers):
     des = run_all([(design_column, (spec.system, spec.controller, spec.nc, spec.h_max[k[1]], spec.d[k[0]], [],
                                     better[k][1], spec.design)) for k in keys])
     for k, r in zip(keys, des):
-        solves += int(r.get("sdp_solves") or 0)
         g, cert, b = better[k]
         if r.get("gamma_star") is not None and r["gamma_star"] < g:
             cert = from_dict(r["certificate"])
         what = f"design warm-started from the controller of h_max = {spec.h_max[b[1]]:g}" + (
             "" if not spec.rate_bound else f", d = {spec.d[b[0]]:g}")
         _replace(spec, store, k[0], k[1], cert, what)
-    return len(keys), solves
+    return len(keys), _solver_calls(res) + _solver_calls(des)
+
+
+def _solver_calls(results) -> int:
+    """Solver calls the column results report (``sdp_solves``, see :mod:`._work`); a failed one reports none."""
+    return sum(int(r.get("sdp_solves") or 0) for r in results)

@@ -38,7 +38,7 @@ class SweepSummary:
     counts: dict
     resumed: int                 # points already done when this run started
     sdp_columns: int             # columns decided by an SDP / a design (whole folder)
-    sdp_solves: int              # SDP solves spent on them (designs: all their inner solves)
+    sdp_solves: int              # solver calls spent on them (designs: all their inner SDPs' calls)
     sdp_columns_run: int         # of which in this run
     screened_points: int         # points decided by the screen alone
     wall_time: float

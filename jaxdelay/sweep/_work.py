@@ -116,10 +116,10 @@ def design_column(system, controller: str, nc, h_max: float, d, gammas, warm_sta
         if cert is not None:
             F = cert.gain()
         iters = getattr(r, "iterations", None)
-        solves = getattr(r, "sdp_solves", None)
-        if solves is None:
-            solves = 2 * int(iters or 0) or 1
-        solves = int(solves) + solves_extra
+        # the column's "sdp_solves" counts solver calls, as a fixed-gain column's does (a result
+        # without a SolveCount, e.g. another design function's: two per iteration)
+        count = getattr(r, "solves", None)
+        solves = (count.calls if count is not None else 2 * int(iters or 0) or 1) + solves_extra
         return {"gamma_star": gs, "certificate": None if cert is None else cert.to_dict(), "statuses": statuses,
                 "sdp": 1, "sdp_solves": int(solves), "iterations": None if iters is None else int(iters),
                 "wall_time": time.perf_counter() - t0, "worker": _worker_id(), "F": F,

@@ -27,19 +27,23 @@ from ..certificate import dof_controller, sof_controller
 from ..lmi import _solvers
 from ..lmi.analysis import CVX_OPS, EPS, lmi_ge, lmi_le, solve_fixed_gain
 from ..lmi.conditions import NUMPY, Condition
+from ..types import SolveCount
 from ._result import DesignResult
 
 PROX = 1e-3  # weight of the proximal term ‖X − X₀‖²/scale: keeps the LK matrices near the point the step linearises at
 
 
-def _certify(system, plant, F, dof, h_max, d, cond, gamma=None):
+def _certify(system, plant, F, dof, h_max, d, cond, count: SolveCount, gamma=None):
+    """The fixed-gain certificate of ``F`` under ``cond`` (or None); its SDPs are added to ``count``."""
     ctrl = dof_controller(F, system.m, system.p) if dof else sof_controller(F)
     out = solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, chain=["CLARABEL"])
-    return out[0], len(out[5])
+    count += out.count
+    return out.cert
 
 
-def linearised_step(plant, cond: Condition, F0, X0: dict, g2_0: float, h_max, d, rho: float):
-    """One SDP of the module docstring. Returns the proposed gain (or None when the solver fails)."""
+def linearised_step(plant, cond: Condition, F0, X0: dict, g2_0: float, h_max, d, rho: float, count: SolveCount | None = None):
+    """One SDP of the module docstring (added to ``count``). Returns the proposed gain (or None when the
+    solver fails)."""
     n = plant.n
     coef = cond.coefficients(h_max, d if cond.rate_bound else None, NUMPY)
     lk = {v.name: cp.Variable(v.shape(n), symmetric=v.symmetric, name=v.name) for v in cond.variables()}
@@ -55,15 +59,18 @@ def linearised_step(plant, cond: Condition, F0, X0: dict, g2_0: float, h_max, d,
     scale = sum(float(np.linalg.norm(X0[k])) for k in X0) + 1.0
     obj = g2 + PROX * sum(cp.sum_squares(lk[k] - X0[k]) for k in lk) / scale
     prob = cp.Problem(cp.Minimize(obj), cons)
-    status, _ = _solvers.solve(prob, ["CLARABEL"])
+    status, attempts = _solvers.solve(prob, ["CLARABEL"])
+    if count is not None:
+        count.add(attempts)
     if F.value is None or status not in _solvers.SOLUTION_PRESENT + _solvers.INACCURATE:
         return None
     return np.array(F.value, dtype=float)
 
 
 def descend_condition(system, plant, dof, cert, h_max, d, cond, *, max_iter=12, gamma_target=None, progress=None, tol=1e-4):
-    """Verified descent from a certificate under ``cond``. Returns (best certificate, γ history, log, solves)."""
-    best, hist, log, solves = cert, [cert.gamma], [], 0
+    """Verified descent from a certificate under ``cond``. Returns (best certificate, γ history, log,
+    the :class:`~jaxdelay.types.SolveCount` of its SDPs)."""
+    best, hist, log, solves = cert, [cert.gamma], [], SolveCount()
     rho = 0.1 * (1.0 + float(np.linalg.norm(cert.gain())))
     stalls = 0
     for it in range(max_iter):
@@ -71,12 +78,10 @@ def descend_condition(system, plant, dof, cert, h_max, d, cond, *, max_iter=12, 
             break
         F0 = best.gain()
         X0 = {v.name: np.asarray(best.lk[v.name], float) for v in cond.variables()}
-        Fn = linearised_step(plant, cond, F0, X0, best.gamma ** 2, h_max, d, rho)
-        solves += 1
+        Fn = linearised_step(plant, cond, F0, X0, best.gamma ** 2, h_max, d, rho, solves)
         c = None
         if Fn is not None and np.linalg.norm(Fn - F0) > 1e-12:
-            c, ns = _certify(system, plant, Fn, dof, h_max, d, cond)
-            solves += ns
+            c = _certify(system, plant, Fn, dof, h_max, d, cond, solves)
         ok = c is not None and c.gamma < best.gamma * (1 - tol)
         log.append({"phase": "condition-descent", "iteration": it + 1, "gamma": c.gamma if c else None, "accepted": ok, "rho": rho})
         if progress:
@@ -110,25 +115,23 @@ def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=
     cond, d, more = resolve_condition(condition, dof, d)
     notes = list(notes) + more
     plant = augment(system, int(nc)) if dof else system
-    cands, solves, log = [], 0, []
+    cands, solves, log = [], SolveCount(), []
     wF = _warm_gain(warm_start, dof, nc)
     if wF is not None:
-        c, ns = _certify(system, plant, wF, dof, h_max, d, cond)
-        solves += ns
+        c = _certify(system, plant, wF, dof, h_max, d, cond, solves)
         if c is not None:
             cands.append((c, "warm start"))
     if explore or not cands:
         base = design(system, h_max, d, controller=controller, nc=nc, gamma=None, max_iter=max_iter, warm_start=warm_start,
                       progress=progress, explore=explore, **paper_kw)
-        solves += base.sdp_solves
+        solves += base.solves
         log += base.log
         if "dynamics_started_gamma" in base.extra:  # design(..., dynamics=True) reached the paper-condition start
             g = base.extra["dynamics_started_gamma"]
             notes.append(f"paper-condition start with the dynamics-started DOF design: "
                          + (f"γ {g:.6g} under {base.condition}" if g is not None else "no certified dynamic controller"))
         if base.certificate is not None:
-            c, ns = _certify(system, plant, base.certificate.gain(), dof, h_max, d, cond)
-            solves += ns
+            c = _certify(system, plant, base.certificate.gain(), dof, h_max, d, cond, solves)
             if c is not None:
                 cands.append((c, f"{base.condition} design (γ {base.certificate.gamma:.6g} under it)"))
     if not cands:

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..lmi import _solvers
 from ..lmi.analysis import back_transform, balancing_transform, transform_system
+from ..types import SolveCount
 from ._steps import LinearizedStep, get_step, strictly_feasible
 
 
@@ -55,8 +56,8 @@ def descend(plant, F, vals, h_max, d, *, max_iter=60, tol=None, gamma_target=Non
             gain_bound_kind="spectral", decay=None, progress=None, chain=("CLARABEL",), it0=0, label="descent", info=None):
     """Run the descent from a feasible point. ``vals``: P, Q, R, S, gamma2 (plant coordinates).
 
-    Returns (F, vals, history, log, solves): the last accepted point and the γ of every accepted
-    iteration. Stops on :func:`converged` (``tol``, if given, replaces ``RTOL_WINDOW``), at
+    Returns (F, vals, history, log, solves): the last accepted point, the γ of every accepted
+    iteration, and the :class:`~jaxdelay.types.SolveCount` of the step SDPs. Stops on :func:`converged` (``tol``, if given, replaces ``RTOL_WINDOW``), at
     ``max_iter``, when γ ≤ ``gamma_target``, or after four rejected steps in a row. ``info``, a
     dict if given, receives ``stop`` (``converged``, ``budget``, ``target``, ``rejected``),
     ``window_change`` and ``last_step`` (relative decreases, see :func:`converged`). Progress
@@ -67,7 +68,7 @@ def descend(plant, F, vals, h_max, d, *, max_iter=60, tol=None, gamma_target=Non
     cur = dict(vals, F=F)
     g_prev = math.sqrt(max(cur["gamma2"], 0.0))
     history, log = [], []
-    solves, rejects = 0, 0
+    solves, rejects = SolveCount(), 0
     tau_f = 1.0
     T = balancing_transform(cur["P"])
     kind = gain_bound_kind if gain_bound is not None else None
@@ -90,7 +91,7 @@ def descend(plant, F, vals, h_max, d, *, max_iter=60, tol=None, gamma_target=Non
         step.set(F, Pt, St, h_max, d, tau, gamma2_cap=cur["gamma2"] * (1 + 1e-9) + 1e-300,
                  alpha=None if gain_bound is None else float(gain_bound))
         status, attempts = _solvers.solve(step.problem, chain)  # solver warnings are silenced there
-        solves += 1
+        solves.add(attempts)
         new = step.values()
         ok = new["F"] is not None and new["gamma2"] is not None and status not in _solvers.INFEASIBLE
         if ok:

@@ -18,6 +18,7 @@ from ..certificate import Certificate, condition_name, dof_controller, sof_contr
 from ..errors import InputError
 from .._search import largest_h
 from ..lmi.analysis import certify_values, check_rate, resolve_condition, solve_fixed_gain
+from ..types import SolveCount
 from ..verification import verify
 from ._default import RTOL_STEP, RTOL_WINDOW, WINDOW, descend
 from ._result import DesignResult
@@ -98,9 +99,11 @@ def _warm_gain(warm_start, dof, nc):
     return F
 
 
-def _cert_start(system, plant, F, dof, h_max, d, cond):
-    cert, _, reasons, *_ = solve_fixed_gain(system, plant, F, _ctrl(system, F, dof), h_max, d, None, cond)
-    return cert, reasons
+def _cert_start(system, plant, F, dof, h_max, d, cond, count: SolveCount):
+    """(certificate or None, reasons) of a fixed-gain SDP for ``F``; its solves are added to ``count``."""
+    out = solve_fixed_gain(system, plant, F, _ctrl(system, F, dof), h_max, d, None, cond)
+    count += out.count
+    return out.cert, out.reasons
 
 
 def design(system: System, h_max: float, d: float | None = None, *, controller: str = "sof", nc: int | None = None,
@@ -169,59 +172,59 @@ def design(system: System, h_max: float, d: float | None = None, *, controller: 
         r.notes = notes + r.notes
         return r
     t0 = time.perf_counter()
+    count = SolveCount()  # every SDP of this design, whichever stage ran it
     if controller == "dof":
         r = _design_dof(system, h_max, d, int(nc), gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start,
-                        progress, seed, starts, explore, dynamics)
+                        progress, seed, starts, count, explore, dynamics)
     else:
         r = _design_sof(system, system, False, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay,
-                        _warm_gain(warm_start, False, None), progress, seed, starts, explore=explore)
+                        _warm_gain(warm_start, False, None), progress, seed, starts, count, explore=explore)
     r.notes = notes + r.notes
     r.wall_time = time.perf_counter() - t0
     return r
 
 
 def _design_sof(system, plant, dof, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_F, progress,
-                seed, starts, start_cert=None, explore=True):
-    """The default method on ``plant`` (the system itself, or its augmentation for DOF)."""
+                seed, starts, count: SolveCount, start_cert=None, explore=True):
+    """The default method on ``plant`` (the system itself, or its augmentation for DOF). Every SDP it
+    solves is added to ``count``, which the result reports (shared by the stages of one design)."""
     t0 = time.perf_counter()
     cond = condition_name(dof, d is not None)
     max_iter = DEFAULT_MAX_ITER if max_iter is None else int(max_iter)
     log, notes = [], []
     # 1. starting certificates: the given one, the warm start, the screened gains
-    candidates, screened, solves = _starting_certificates(system, plant, dof, h_max, d, cond, gamma, gain_bound,
-                                                          gain_bound_kind, warm_F, seed, starts, start_cert, explore)
+    candidates, screened = _starting_certificates(system, plant, dof, h_max, d, cond, gamma, gain_bound,
+                                                  gain_bound_kind, warm_F, seed, starts, start_cert, explore, count)
     start_info = {"screened": len(screened), "certified_starts": len(candidates)}
     if not candidates:
         cont = None if not explore else _continuation(system, plant, dof, h_max, d, cond, screened, gain_bound,
-                                                      gain_bound_kind, decay, progress)
+                                                      gain_bound_kind, decay, progress, count)
         if cont is None:
             why = "" if not explore else ", even by continuation from smaller h_max"
             return DesignResult(False, None, h_max, d, None, 0, [], "infeasible_start", time.perf_counter() - t0, None,
-                                [f"no starting gain could be certified at this h_max{why}"], "default", cond, solves, log,
+                                [f"no starting gain could be certified at this h_max{why}"], "default", cond, count, log,
                                 None, notes, start_info)
-        c, it_c, solves_c = cont
-        solves += solves_c
+        c, it_c = cont
         candidates.append((c, "continuation in h_max"))
         log.append({"phase": "continuation", "iterations": it_c})
     candidates.sort(key=lambda x: x[0].gamma)
     # 2. probe the best few starts, continue the best one until it converges, polish with a last analysis
     run = _descend_starts(system, plant, dof, candidates[: max(starts, 1)], h_max, d, gamma, max_iter, gain_bound,
-                          gain_bound_kind, decay, cond, progress)
+                          gain_bound_kind, decay, cond, progress, count)
     if run["origin"] is not None:
         start_info["chosen"] = run["origin"]
-    return _sof_result(system, dof, h_max, d, gamma, cond, run, solves + run["solves"], log + run["log"],
+    return _sof_result(system, dof, h_max, d, gamma, cond, run, count, log + run["log"],
                        notes + run["notes"], start_info, t0)
 
 
 def _starting_certificates(system, plant, dof, h_max, d, cond, gamma, gain_bound, gain_bound_kind, warm_F, seed, starts,
-                           start_cert, explore):
-    """(candidates [(cert, origin)], screened gains [(lower bound, F)], SDP solves) of step 1."""
-    solves, candidates = 0, []
+                           start_cert, explore, count):
+    """(candidates [(cert, origin)], screened gains [(lower bound, F)]) of step 1."""
+    candidates = []
     if start_cert is not None:
         candidates.append((start_cert, "sof embedding"))
     if warm_F is not None:
-        c, _ = _cert_start(system, plant, warm_F, dof, h_max, d, cond)
-        solves += 1
+        c, _ = _cert_start(system, plant, warm_F, dof, h_max, d, cond, count)
         if c is not None:
             candidates.append((c, "warm start"))
     screened = []
@@ -233,18 +236,17 @@ def _starting_certificates(system, plant, dof, h_max, d, cond, gamma, gain_bound
         for lb, F in screened:
             if not _within_bound(F, gain_bound, gain_bound_kind):
                 continue
-            c, _ = _cert_start(system, plant, F, dof, h_max, d, cond)
-            solves += 1
+            c, _ = _cert_start(system, plant, F, dof, h_max, d, cond, count)
             if c is not None:
                 candidates.append((c, f"screen (lower bound {lb:.4g})"))
             if len(candidates) >= starts:
                 break
     if explore and candidates and start_cert is None:
-        candidates += _ray_search(system, plant, dof, h_max, d, cond, candidates, gain_bound, gain_bound_kind)
-    return candidates, screened, solves
+        candidates += _ray_search(system, plant, dof, h_max, d, cond, candidates, gain_bound, gain_bound_kind, count)
+    return candidates, screened
 
 
-def _sof_result(system, dof, h_max, d, gamma, cond, run, solves, log, notes, start_info, t0) -> DesignResult:
+def _sof_result(system, dof, h_max, d, gamma, cond, run, count, log, notes, start_info, t0) -> DesignResult:
     """The DesignResult of the descent ``run`` (see :func:`_descend_starts`)."""
     best_cert = run["cert"]
     ok = best_cert is not None and (gamma is None or best_cert.gamma <= gamma * (1 + 1e-9))
@@ -255,11 +257,11 @@ def _sof_result(system, dof, h_max, d, gamma, cond, run, solves, log, notes, sta
         collapsed = is_collapsed_to_sof(best_cert.gain(), system.m, system.p, rtol=1e-7)
     return DesignResult(ok, best_cert.gamma if best_cert else None, h_max, d, best_cert, run["iterations"], run["history"],
                         "certified" if ok else "not_certified", time.perf_counter() - t0,
-                        best_cert.controller if best_cert else None, reasons, "default", cond, solves, log, collapsed,
+                        best_cert.controller if best_cert else None, reasons, "default", cond, count, log, collapsed,
                         notes, start_info, convergence=run["convergence"])
 
 
-def _ray_search(system, plant, dof, h_max, d, cond, candidates, gain_bound, gain_bound_kind, tries=2):
+def _ray_search(system, plant, dof, h_max, d, cond, candidates, gain_bound, gain_bound_kind, count, tries=2):
     """Scale the best certified gains along their ray (×√10 per step, both ways) while γ improves.
 
     The screen finds good directions; the LMI is often far more sensitive to the gain's magnitude
@@ -273,7 +275,7 @@ def _ray_search(system, plant, dof, h_max, d, cond, candidates, gain_bound, gain
                 F = F0 * step ** k
                 if not _within_bound(F, gain_bound, gain_bound_kind):
                     break
-                c, _ = _cert_start(system, plant, F, dof, h_max, d, cond)
+                c, _ = _cert_start(system, plant, F, dof, h_max, d, cond, count)
                 if c is None or c.gamma >= best.gamma * (1 - 1e-3):
                     break
                 best, k = c, k + 1
@@ -283,7 +285,7 @@ def _ray_search(system, plant, dof, h_max, d, cond, candidates, gain_bound, gain
     return out
 
 
-def _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, decay):
+def _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, decay, count):
     """The end point's best verified certificate: its own matrices, or a last fixed-controller analysis.
 
     The analysis (:func:`jaxdelay.lmi.analysis.solve_fixed_gain`, what ``analyze`` runs) always
@@ -292,23 +294,26 @@ def _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, decay):
     """
     ctrl = _ctrl(system, F, dof)
     cert, report, reasons = certify_values(system, ctrl, vals, h_max, d, None, cond, {"method": "default"})
-    c2, *_ = solve_fixed_gain(system, plant, F, ctrl, h_max, d, None, cond)
+    out = solve_fixed_gain(system, plant, F, ctrl, h_max, d, None, cond)
+    count += out.count
+    c2 = out.cert
     cands = [x for x in (cert, c2) if x is not None]
     return (min(cands, key=lambda x: x.gamma) if cands else None), (None if c2 is None else c2.gamma)
 
 
 def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, cond,
-                    progress):
+                    progress, count):
     """Descend from each start for a few iterations (labelled restarts), then continue the best one until
     :func:`._default.converged` or the budget, and polish: a fixed-gain analysis of the end point
     re-optimises P, Q, R, S for its gain; when that lowers γ the descent restarts from there.
 
     Returns a dict: cert, history (γ of the chosen start, then every accepted step), iterations,
-    solves, log, origin, notes, convergence (``stop``, ``window_change``, ``last_step``, ``text``).
+    solves (``count``, to which every SDP here is added), log, origin, notes, convergence (``stop``,
+    ``window_change``, ``last_step``, ``text``).
     """
     budget = max(int(max_iter), 1)
     kw = dict(gamma_target=gamma, gain_bound=gain_bound, gain_bound_kind=gain_bound_kind, decay=decay, progress=progress)
-    out = {"cert": None, "history": [], "iterations": 0, "solves": 0, "log": [], "origin": None, "notes": []}
+    out = {"cert": None, "history": [], "iterations": 0, "solves": count, "log": [], "origin": None, "notes": []}
     if not starts:
         out["convergence"] = None
         return out
@@ -325,7 +330,7 @@ def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, gain_
 
 def _tally(out: dict, lg, ns, idx) -> None:
     """Add one descent's iterations, SDP solves and log (tagged with its start) to ``out``."""
-    out["solves"] += ns
+    out["solves"] += ns  # SolveCount: in place
     out["iterations"] += len(lg)
     out["log"] += [dict(e, start=idx) for e in lg]
 
@@ -364,8 +369,7 @@ def _continue_and_polish(system, plant, dof, best, n, h_max, d, gamma, cond, bud
                                           it0=out["iterations"], label=label, info=info, **kw)
             _tally(out, lg, ns, best["idx"])
             hist = hist + h2
-        cert, g_an = _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, kw["decay"])
-        out["solves"] += 1
+        cert, g_an = _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, kw["decay"], out["solves"])
         if cert is None or cert.gamma >= hist[-1] * (1 - 10 * RTOL_WINDOW) or info["stop"] == "target" \
                 or out["iterations"] >= budget or rnd == POLISH_ROUNDS:
             break
@@ -397,28 +401,28 @@ def _convergence(info, iterations, budget, g_analysis, g_final):
             "gamma_analysis": g_analysis, "gamma": g_final, "text": text}
 
 
-def _continuation(system, plant, dof, h_max, d, cond, screened, gain_bound, gain_bound_kind, decay, progress):
-    """No start certifies at h_max: certify one at a smaller h_max, then walk h_max up, descending at each."""
+def _continuation(system, plant, dof, h_max, d, cond, screened, gain_bound, gain_bound_kind, decay, progress, count):
+    """No start certifies at h_max: certify one at a smaller h_max, then walk h_max up, descending at each.
+    Returns (certificate at h_max, iterations) or None."""
     for lb, F in screened[:3]:
         h = h_max
         c = None
         for _ in range(8):
             h *= 0.5
-            c, _ = _cert_start(system, plant, F, dof, h, d, cond)
+            c, _ = _cert_start(system, plant, F, dof, h, d, cond, count)
             if c is not None:
                 break
         if c is None:
             continue
-        iters, solves = 0, 0
+        iters = 0
         factor = 1.5
         while h < h_max:
             Fc, vals, hs, lg, ns = descend(plant, c.gain(), _vals_of(c), h, d, max_iter=8, gain_bound=gain_bound,
                                            gain_bound_kind=gain_bound_kind, decay=decay, progress=progress, it0=iters)
             iters += len(lg)
-            solves += ns
+            count += ns
             hn = min(h_max, h * factor)
-            cn, _ = _cert_start(system, plant, Fc, dof, hn, d, cond)
-            solves += 1
+            cn, _ = _cert_start(system, plant, Fc, dof, hn, d, cond, count)
             if cn is None:
                 factor = 1 + (factor - 1) / 2
                 if factor < 1.02:
@@ -428,7 +432,7 @@ def _continuation(system, plant, dof, h_max, d, cond, screened, gain_bound, gain
             if progress:
                 progress({"iteration": iters, "gamma": c.gamma, "lambda": None, "phase": f"continuation h_max={h:.4g}"})
         if h >= h_max and c is not None:
-            return c, iters, solves
+            return c, iters
     return None
 
 
@@ -457,7 +461,7 @@ def _embed_sof(system, sof_cert: Certificate, nc: int):
 
 
 def _design_dof(system, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start, progress, seed, starts,
-                explore=True, dynamics=False):
+                count, explore=True, dynamics=False):
     """The default method for a DOF controller of order nc: the SOF design (half the budget), embedded
     exactly as the DOF start, then the descent on the augmented plant; never worse than that start."""
     t0 = time.perf_counter()
@@ -465,29 +469,28 @@ def _design_dof(system, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_ki
     if not explore and warm_F is not None:
         # along a sweep: continue from the neighbour's DOF controller only
         r = _design_sof(system, augment(system, nc), True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay,
-                        warm_F, progress, seed, starts, explore=False)
+                        warm_F, progress, seed, starts, count, explore=False)
         r.wall_time = time.perf_counter() - t0
         return r
     sof, max_iter = _sof_stage(system, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start, progress,
-                               seed, starts, explore)
+                               seed, starts, explore, count)
     plant = augment(system, nc)
     cond = condition_name(True, d is not None)
     start = _embed_sof(system, sof.certificate, nc) if sof.certificate is not None else None
     if start is None and warm_F is None:
         r = _design_sof(system, plant, True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, None,
-                        progress, seed, starts)
+                        progress, seed, starts, count)
         r.notes.append("the SOF design gave no certificate to start from; the DOF design started from screened gains")
     else:
         r = _design_sof(system, plant, True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_F,
-                        progress, seed, starts, start_cert=start)
+                        progress, seed, starts, count, start_cert=start)
     if start is not None and (not r.certified or r.gamma > start.gamma):
         _fall_back_to(r, start, gamma)  # never worse than the SOF it started from
     r.extra["sof_started_gamma"] = r.gamma if r.certified else None
     if dynamics and explore and (gamma is None or not (r.certified and r.gamma <= gamma)):
         r = _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_kind, decay,
-                              progress, seed, starts, cond)
+                              progress, seed, starts, cond, count)
     r.iterations += sof.iterations
-    r.sdp_solves += sof.sdp_solves
     r.extra["sof_gamma"] = sof.gamma
     r.extra["sof_iterations"] = sof.iterations
     r.gamma_history = list(sof.gamma_history) + list(r.gamma_history)
@@ -498,7 +501,7 @@ def _design_dof(system, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_ki
 
 
 def _sof_stage(system, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start, progress, seed, starts,
-               explore):
+               explore, count):
     """(the SOF design a DOF design starts from, the iterations left for the DOF descent): a verified
     SOF certificate at this very (h_max, d) handed in as ``warm_start`` is used as it is; otherwise the
     SOF is designed with half the budget (warm-started from the SOF part of ``warm_start``)."""
@@ -508,14 +511,14 @@ def _sof_stage(system, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, d
             wc.uses_rate_bound == (d is not None) and verify(system, wc).certified:
         sof = DesignResult(True, wc.gamma, h_max, d, wc, int(getattr(warm_start, "iterations", 0) or 0),
                            list(getattr(warm_start, "gamma_history", []) or [wc.gamma]), "certified", 0.0, wc.controller, [],
-                           "default", wc.condition, int(getattr(warm_start, "sdp_solves", 0) or 0))
+                           "default", wc.condition, count)  # reused: no SDP solved here
         return sof, total
     warm_sof = _warm_gain(warm_start, False, None)
     if warm_sof is None:
         warm_sof = _sof_part(warm_start, system)
     half = max(total // 2, 1)
     sof = _design_sof(system, system, False, h_max, d, gamma, half, gain_bound, gain_bound_kind, decay, warm_sof,
-                      progress, seed, starts, explore=explore)
+                      progress, seed, starts, count, explore=explore)
     return sof, total - half
 
 
@@ -529,7 +532,7 @@ def _fall_back_to(r: DesignResult, start: Certificate, gamma) -> None:
 
 
 def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_kind, decay,
-                      progress, seed, starts, cond):
+                      progress, seed, starts, cond, count):
     """The second DOF design: the norm-optimal controller of order nc (:mod:`._norm_design`, started from
     the SOF design's gain among others), certified by a balanced fixed-controller SDP, then the descent
     from that certificate. Returns the better of it and ``r`` (the SOF-started design), with both γ."""
@@ -545,14 +548,13 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, max_iter, gain
         r.notes.append("dynamics-started design: the norm design gave no admissible controller")
         return r
     cert, _, ns, why = certify_controller(system, nd.controller, h_max, d, cond)
-    r.sdp_solves += ns
+    count += ns
     if cert is None:
         r.notes.append("dynamics-started design: the norm-optimal controller (constant-delay norm "
                        f"{nd.norm:.4g}) could not be certified: {'; '.join(why[:1])}")
         return r
     r2 = _design_sof(system, plant, True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, None,
-                     progress, seed, starts, start_cert=cert)
-    r.sdp_solves += r2.sdp_solves
+                     progress, seed, starts, count, start_cert=cert)
     g2 = r2.gamma if r2.certified else cert.gamma
     r.extra["dynamics_started_gamma"] = g2
     if g2 >= (r.gamma if r.certified else math.inf):
@@ -561,7 +563,7 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, max_iter, gain
         r2.certified, r2.gamma, r2.certificate, r2.controller, r2.status, r2.reasons = \
             True, cert.gamma, cert, cert.controller, "certified", []
     r2.collapsed_to_sof = is_collapsed_to_sof(r2.certificate.gain(), system.m, system.p, rtol=1e-7)
-    r2.extra, r2.sdp_solves = r.extra, r.sdp_solves
+    r2.extra = r.extra
     r2.iterations += r.iterations
     r2.start = dict(r2.start or {}, chosen="norm design (" + nd.origin + ")")
     r2.notes = [n for n in r.notes if "collapsed" not in n]
@@ -594,15 +596,15 @@ def design_max_h(system: System, gamma: float, d: float | None = None, *, h_star
     warm = kw.pop("warm_start", None)
     best = None
     hist = []
-    iters = solves = 0
+    iters, count = 0, SolveCount()
 
     def run(h):
-        nonlocal best, iters, solves, warm
+        nonlocal best, iters, warm, count
         wc = getattr(warm, "certificate", warm)
         settled = wc is not None and getattr(wc, "gamma", math.inf) <= gamma * (1 + 1e-9)
         r = design(system, h, d, gamma=gamma, warm_start=warm, explore=not settled, **kw)
         iters += r.iterations
-        solves += r.sdp_solves
+        count += r.solves
         hist.append({"h_max": h, "certified": r.certified, "gamma": r.gamma, "iterations": r.iterations})
         if progress:
             progress({"iteration": iters, "gamma": r.gamma, "lambda": None, "phase": f"h_max={h:.5g} {'ok' if r.certified else 'no'}"})
@@ -617,8 +619,8 @@ def design_max_h(system: System, gamma: float, d: float | None = None, *, h_star
     if best is None:
         return DesignResult(False, None, None, d, None, iters, [], "not_certified", wall, None,
                             [f"no h_max >= 1e-3 found with certified γ <= {gamma:g}"], kw.get("method", "default"),
-                            sdp_solves=solves, extra={"h_history": hist})
-    best.iterations, best.sdp_solves, best.wall_time = iters, solves, wall
+                            solves=count, extra={"h_history": hist})
+    best.iterations, best.solves, best.wall_time = iters, count, wall
     best.extra["h_history"] = hist
     best.extra["h_upper_tried"] = hi
     return best

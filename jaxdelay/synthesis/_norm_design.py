@@ -26,7 +26,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._system import System, augment, dof_to_Fbar
-from ..types import Controller
+from ..types import Controller, SolveCount
 
 N_DELAYS = 9          # delays in the objective's grid (endpoints included)
 N_CHECK = 41          # delays of the stability check of accepted points
@@ -482,7 +482,8 @@ def certify_controller(system: System, controller: Controller, h_max: float, d, 
     SDP is then solved from the balanced coordinates T = P₀^{-1/2} of the augmented loop, P₀ the
     Lyapunov matrix of its delay-free loop (:func:`jaxdelay.lmi.analysis.lyapunov_guess`), and, if
     that fails, from the user's coordinates; both re-balance as :func:`solve_fixed_gain` does.
-    Returns (certificate or None, balanced controller, number of SDP rounds tried, reasons).
+    Returns (certificate or None, balanced controller, the :class:`~jaxdelay.types.SolveCount` of
+    its SDPs, reasons).
     """
     from ..certificate import dof_controller
     from ..lmi.analysis import balancing_transform, lyapunov_guess, solve_fixed_gain
@@ -492,11 +493,12 @@ def certify_controller(system: System, controller: Controller, h_max: float, d, 
     P0 = lyapunov_guess(plant, ctrl.Fbar)
     tries = [balancing_transform(P0)] if P0 is not None else []
     tries.append(None)
-    best, solves, reasons = None, 0, []
+    best, solves, reasons = None, SolveCount(), []
     for T in tries:
-        cert, _, why, _, _, attempts, *_ = solve_fixed_gain(system, plant, ctrl.Fbar, dof_controller(ctrl.Fbar, ctrl.m, ctrl.p), h_max, d, None,
-                                                             condition, T=T)
-        solves += 1
+        out = solve_fixed_gain(system, plant, ctrl.Fbar, dof_controller(ctrl.Fbar, ctrl.m, ctrl.p), h_max, d, None,
+                               condition, T=T)
+        cert, why = out.cert, out.reasons
+        solves += out.count
         if cert is not None and (best is None or cert.gamma < best.gamma):
             best = cert
         if cert is not None:

@@ -21,6 +21,7 @@ from ..certificate import condition_name, dof_controller, sof_controller
 from ..lmi import _solvers
 from ..lmi.analysis import EPS, certify_values, positive_definite, solve_fixed_gain, sym_var, vertex_lmis
 from ._result import DesignResult
+from ..types import SolveCount
 from ._steps import get_step
 
 LAMBDA0 = 1e4
@@ -76,12 +77,16 @@ def _val(x):
 
 
 def algorithm1(system, plant, dof, h_max, d, gamma, *, k_max=K_MAX, lambda_star=0.0, alpha=DEFAULT_ALPHA,
-               gain_bound_kind="spectral", decay=None, progress=None, chain=("CLARABEL",)):
+               gain_bound_kind="spectral", decay=None, progress=None, chain=("CLARABEL",), count=None):
     """One run of Algorithm 1 at fixed γ. Returns (certificate or None, log, k, reason).
+
+    Every SDP solved (Steps 2 and 3, a re-certifying fixed-gain SDP) is added to ``count`` (a
+    :class:`~jaxdelay.types.SolveCount`) when one is given.
 
     ``decay`` σ makes the stopping rule λ_k ≤ −σ (the decay-rate form of eq. 29); otherwise λ*.
     """
     rate = d is not None
+    count = SolveCount() if count is None else count
     cond = condition_name(dof, rate)
     s2 = get_step(Step2, plant, rate)
     s3 = get_step(Step3, plant, rate, gain_bound_kind)
@@ -96,13 +101,15 @@ def algorithm1(system, plant, dof, h_max, d, gamma, *, k_max=K_MAX, lambda_star=
     s3.alpha.value = alpha
     for k in range(1, k_max + 1):
         s2.F.value, s2.lam.value = F, lam
-        st2, _ = _solvers.solve(s2.problem, chain)  # solver warnings are silenced there
+        st2, att = _solvers.solve(s2.problem, chain)  # solver warnings are silenced there
+        count.add(att)
         P, S = _val(s2.P), _val(s2.S)
         if P is None or st2 in _solvers.INFEASIBLE:
             log.append({"k": k, "lambda": lam, "step2": st2, "step3": None})
             return None, log, k, f"Step 2 infeasible at k = {k} ({st2})"
         s3.P.value, s3.S.value = 0.5 * (P + P.T), 0.5 * (S + S.T)
-        st3, _ = _solvers.solve(s3.problem, chain)
+        st3, att = _solvers.solve(s3.problem, chain)
+        count.add(att)
         Fn, lamn = _val(s3.F), None if s3.lam.value is None else float(s3.lam.value)
         entry = {"k": k, "lambda": lamn, "step2": st2, "step3": st3,
                  "gain_norm": None if Fn is None else float(np.linalg.norm(Fn, 2))}
@@ -120,7 +127,9 @@ def algorithm1(system, plant, dof, h_max, d, gamma, *, k_max=K_MAX, lambda_star=
             if cert is not None:
                 return cert, log, k, ""
             # the solver's point is not exact enough: re-certify the gain F_k by a fixed-gain SDP
-            cert, *_ = solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, chain=chain)
+            fixed = solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, chain=chain)
+            count += fixed.count
+            cert = fixed.cert
             if cert is not None:
                 cert.extra.update({"method": "paper", "iterations": k, "lambda": lam})
                 entry["note"] = "Step 3's point did not verify (" + "; ".join(reasons) + "); F_k certified by a fixed-gain SDP"
@@ -137,13 +146,13 @@ def design_paper(system, h_max, d, *, controller="sof", nc=None, gamma=None, max
     plant = augment(system, int(nc)) if dof else system
     k_max = K_MAX if max_iter is None else int(max_iter)
     alpha = DEFAULT_ALPHA if gain_bound is None else float(gain_bound)
-    runs, total_k, best = [], 0, None
+    runs, total_k, best, count = [], 0, None, SolveCount()
     notes = [f"gain bound: {'F′F < αI' if gain_bound_kind == 'spectral' else 'trace(F′F) < α'} with α = {alpha:g}"]
 
     def run(g):
         nonlocal total_k, best
         cert, log, k, reason = algorithm1(system, plant, dof, h_max, d, g, k_max=k_max, lambda_star=lambda_star, alpha=alpha,
-                                          gain_bound_kind=gain_bound_kind, decay=decay, progress=progress)
+                                          gain_bound_kind=gain_bound_kind, decay=decay, progress=progress, count=count)
         total_k += k
         runs.append({"gamma": g, "certified": cert is not None, "iterations": k, "reason": reason, "log": log})
         if cert is not None and (best is None or cert.gamma < best[0].gamma):
@@ -178,13 +187,13 @@ def design_paper(system, h_max, d, *, controller="sof", nc=None, gamma=None, max
     if best is None:
         last = runs[-1]
         return DesignResult(False, None, h_max, d, None, total_k, [], "not_certified", wall, None, [last["reason"]], "paper",
-                            cond, 2 * total_k, last["log"], None, notes, None, {"runs": _summ(runs)})
+                            cond, count, last["log"], None, notes, None, {"runs": _summ(runs)})
     cert, k, log = best
     collapsed = is_collapsed_to_sof(cert.gain(), system.m, system.p, rtol=1e-7) if dof else None
     hist = [r["gamma"] for r in runs if r["certified"]]
     hist = [min(hist[: i + 1]) for i in range(len(hist))]
     return DesignResult(True, cert.gamma, h_max, d, cert, total_k, hist, "certified", wall, cert.controller, [], "paper", cond,
-                        2 * total_k, log, collapsed, notes, None, {"runs": _summ(runs), "iterations_last_run": k})
+                        count, log, collapsed, notes, None, {"runs": _summ(runs), "iterations_last_run": k})
 
 
 def _summ(runs):

@@ -5,6 +5,7 @@ import dataclasses
 from typing import Any
 
 from ..certificate import Certificate
+from ..types import SolveCount
 
 
 @dataclasses.dataclass
@@ -20,7 +21,8 @@ class DesignResult:
     method) says what stopped the descent: ``stop`` (``converged``, ``budget``, ``target``,
     ``rejected``), the relative γ change over the last window and of the last step, the γ of the
     last fixed-gain analysis, and ``text`` (e.g. "stopped at budget (60 iterations), still
-    improving by 0.4 % over the last 5 iterations").
+    improving by 0.4 % over the last 5 iterations"). ``solves`` counts every SDP the design solved
+    (and its solver calls); ``sdp_solves`` (the JSON key) is its SDP count.
     """
 
     certified: bool
@@ -36,7 +38,7 @@ class DesignResult:
     reasons: list[str]
     method: str
     condition: str = ""
-    sdp_solves: int = 0
+    solves: SolveCount = dataclasses.field(default_factory=SolveCount)
     log: list[dict] = dataclasses.field(default_factory=list)
     collapsed_to_sof: bool | None = None
     notes: list[str] = dataclasses.field(default_factory=list)
@@ -44,10 +46,20 @@ class DesignResult:
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)
     convergence: dict | None = None
 
+    def __post_init__(self):
+        if not isinstance(self.solves, SolveCount):  # a plain number of SDPs (positional callers)
+            self.solves = SolveCount(sdp=int(self.solves))
+
+    @property
+    def sdp_solves(self) -> int:
+        """SDPs solved by the design (fallback solver calls not counted twice: see ``solves.calls``)."""
+        return self.solves.sdp
+
     def to_dict(self) -> dict:
         out = {k: getattr(self, k) for k in ("certified", "gamma", "h_max", "d", "iterations", "gamma_history", "status",
                                              "wall_time", "controller", "reasons", "method", "condition", "sdp_solves",
                                              "collapsed_to_sof", "notes", "start", "convergence")}
+        out["solver_calls"] = self.solves.calls
         out["certificate"] = None if self.certificate is None else self.certificate.to_dict()
         out.update(self.extra)
         return out
