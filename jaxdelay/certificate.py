@@ -62,6 +62,13 @@ class Certificate:
         return {"P": self.P, "Q": self.Q, "R": self.R, "S": self.S, **self.more}
 
     @property
+    def point(self):
+        """The claim as a :class:`jaxdelay.types.LKPoint`: every LK matrix (:attr:`lk`), γ², the gain."""
+        from .types import LKPoint
+
+        return LKPoint(self.lk, self.gamma ** 2, self.gain())
+
+    @property
     def ctrl(self):
         """The controller as a :class:`jaxdelay.types.Controller`."""
         from .types import Controller

@@ -242,6 +242,11 @@ class LKPoint:
     def replace(self, **kw) -> "LKPoint":
         return dataclasses.replace(self, **kw)
 
+    def values(self) -> dict:
+        """The point as one dict: name → matrix plus ``gamma2`` (the form the descent and
+        :func:`jaxdelay.lmi.analysis.certify_values` take)."""
+        return {**self.mats, "gamma2": self.gamma2}
+
 
 @dataclasses.dataclass
 class SolveCount:

@@ -83,6 +83,21 @@ def test_lkpoint_congruence_and_symmetrisation():
     assert not pt.complete(["P", "Q"]) and sym.complete(["P"])
 
 
+def test_certificate_point_keeps_every_lk_matrix():
+    """A certificate's LK point carries the condition's further matrices (not only P, Q, R, S), γ² and
+    the gain; its values() form is what the descent takes."""
+    from jaxdelay.certificate import Certificate
+    rng = np.random.default_rng(2)
+    P, R, S, Z = (np.eye(2) * (k + 1) + 0.1 * rng.normal(size=(2, 2)) for k in range(4))
+    cert = Certificate.make("wirtinger", 0.3, None, 1.5, Controller.sof([[1.0, -2.0]]), {"P": P, "R": R, "S": S, "Z": Z})
+    pt = cert.point
+    assert set(pt.mats) == {"P", "Q", "R", "S", "Z"} and pt.Q is None and pt["Z"] is Z
+    assert pt.gamma2 == pytest.approx(2.25) and pt.gamma == pytest.approx(1.5)
+    np.testing.assert_array_equal(pt.F, [[1.0, -2.0]])
+    vals = pt.values()
+    assert vals["gamma2"] == pt.gamma2 and vals["Z"] is Z and vals["P"] is P and "F" not in vals
+
+
 def test_solve_count_and_status():
     c = SolveCount()
     c.add(["a", "b"])

@@ -119,8 +119,7 @@ class AnalysisProblem:
 
     def values(self):
         """The point as a dict name → matrix plus ``gamma2`` (what the descent and certify_values take)."""
-        pt = self.point()
-        return {**pt.mats, "gamma2": pt.gamma2}
+        return self.point().values()
 
 
 def get_problem(plant: System, condition, eps: float = EPS) -> AnalysisProblem:

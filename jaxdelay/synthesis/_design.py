@@ -64,10 +64,6 @@ def _ctrl(system, F, dof):
     return dof_controller(F, system.m, system.p) if dof else sof_controller(F)
 
 
-def _vals_of(cert: Certificate):
-    return {"P": cert.P, "Q": cert.Q, "R": cert.R, "S": cert.S, "gamma2": cert.gamma ** 2}
-
-
 def _within_bound(F, gain_bound, kind):
     if gain_bound is None:
         return True
@@ -346,7 +342,7 @@ def _probe_starts(plant, starts, h_max, d, budget, kw, out) -> dict:
                       "phase": f"restart from {label} (γ of this start)"})
         its = budget - out["iterations"] if n == 1 else min(PROBE_ITER, max(budget - out["iterations"], 1))
         info = {}
-        F, vals, hist, lg, ns = descend(plant, c0.gain(), _vals_of(c0), h_max, d, max_iter=its, it0=out["iterations"],
+        F, vals, hist, lg, ns = descend(plant, c0.gain(), c0.point.values(), h_max, d, max_iter=its, it0=out["iterations"],
                                         label=label, info=info, **kw)
         _tally(out, lg, ns, idx)
         probes.append({"idx": idx, "c0": c0, "origin": origin, "F": F, "vals": vals, "hist": [c0.gamma] + hist, "info": info})
@@ -377,7 +373,7 @@ def _continue_and_polish(system, plant, dof, best, n, h_max, d, gamma, cond, bud
         if progress:
             progress({"iteration": out["iterations"], "gamma": cert.gamma, "lambda": None,
                       "phase": "restart from the fixed-gain analysis of the end point"})
-        F, vals, hist, info = cert.gain(), _vals_of(cert), hist + [cert.gamma], {"stop": "budget"}
+        F, vals, hist, info = cert.gain(), cert.point.values(), hist + [cert.gamma], {"stop": "budget"}
     return cert, hist, info, g_an
 
 
@@ -417,7 +413,7 @@ def _continuation(system, plant, dof, h_max, d, cond, screened, gain_bound, gain
         iters = 0
         factor = 1.5
         while h < h_max:
-            Fc, vals, hs, lg, ns = descend(plant, c.gain(), _vals_of(c), h, d, max_iter=8, gain_bound=gain_bound,
+            Fc, vals, hs, lg, ns = descend(plant, c.gain(), c.point.values(), h, d, max_iter=8, gain_bound=gain_bound,
                                            gain_bound_kind=gain_bound_kind, decay=decay, progress=progress, it0=iters)
             iters += len(lg)
             count += ns
