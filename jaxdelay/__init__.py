@@ -20,7 +20,7 @@ if _interrupt.is_program():  # before JAX loads: no XLA intra-op pool for the pr
     _xla.configure_program()
 
 from .errors import InputError, SolverFailure
-from .types import Controller, LKPoint, SolveCount, Status
+from .types import Controller, ControllerKind, LKPoint, SolveCount, Status
 from ._system import (
     System, Vertex, ClosedLoop, closed_loop, closed_loop_batch, augment, dof_to_Fbar, Fbar_to_dof,
     is_collapsed_to_sof, load_system, make_system, from_dict,
@@ -68,7 +68,7 @@ _LAZY = {
 }
 
 __all__ = [
-    "InputError", "SolverFailure", "Controller", "LKPoint", "SolveCount", "Status", "System", "Vertex", "ClosedLoop", "closed_loop", "closed_loop_batch",
+    "InputError", "SolverFailure", "Controller", "ControllerKind", "LKPoint", "SolveCount", "Status", "System", "Vertex", "ClosedLoop", "closed_loop", "closed_loop_batch",
     "augment", "dof_to_Fbar", "Fbar_to_dof", "is_collapsed_to_sof", "load_system", "make_system",
     "from_dict", *_LAZY,
 ]

@@ -28,7 +28,7 @@ import numpy as np
 
 from ._system import MATRIX_NAMES, System, make_system
 from .errors import InputError
-from .types import Controller
+from .types import Controller, ControllerKind
 
 __all__ = ["from_control", "to_control", "load_mat", "load_mat_controller", "load_mat_certificate", "save_mat"]
 
@@ -217,18 +217,16 @@ def _mat_str(val) -> str:
 
 
 def _controller_from_mat(data, src) -> Controller:
-    kind = _mat_str(data.get("kind")) or ("dof" if "Dc" in data else "sof")
-    if kind == "sof":
+    kind = ControllerKind.parse(_mat_str(data.get("kind")) or ("dof" if "Dc" in data else "sof"), "kind", src)
+    if kind is ControllerKind.SOF:
         if "F" not in data:
             raise InputError("a SOF controller needs F", src, "F")
         return Controller.sof(_mat_array(data["F"], src, "F", 2))
-    if kind == "dof":
-        if "Dc" not in data:
-            raise InputError("a DOF controller needs Dc (and Ac, Bc, Cc)", src, "Dc")
-        Dc = _mat_array(data["Dc"], src, "Dc", 2)
-        parts = [_mat_array(data[k], src, k, 2) if k in data and np.size(data[k]) else None for k in ("Ac", "Bc", "Cc")]
-        return Controller.dof(*parts, Dc)
-    raise InputError(f"kind must be 'sof' or 'dof', got {kind!r}", src, "kind")
+    if "Dc" not in data:
+        raise InputError("a DOF controller needs Dc (and Ac, Bc, Cc)", src, "Dc")
+    Dc = _mat_array(data["Dc"], src, "Dc", 2)
+    parts = [_mat_array(data[k], src, k, 2) if k in data and np.size(data[k]) else None for k in ("Ac", "Bc", "Cc")]
+    return Controller.dof(*parts, Dc)
 
 
 def load_mat_controller(path) -> Controller:
@@ -272,7 +270,7 @@ def save_mat(path, obj) -> Path:
     else:
         cert = obj if isinstance(obj, Certificate) else getattr(obj, "certificate", None)
         c = _as_controller(obj)
-        data = {"kind": c.kind, **({"F": c.F} if not c.is_dof else {k: getattr(c, k) for k in ("Ac", "Bc", "Cc", "Dc")})}
+        data = {"kind": c.kind.value, **({"F": c.F} if not c.is_dof else {k: getattr(c, k) for k in ("Ac", "Bc", "Cc", "Dc")})}
         if cert is not None:
             data.update(condition=cert.condition, h_max=float(cert.h_max), gamma=float(cert.gamma),
                         d=math.nan if cert.d is None else float(cert.d))

@@ -3,6 +3,7 @@
 Every layer (LMI problems, verifier, synthesis, sweeps, CLI) speaks these types instead of dicts
 and flags. The condition (which LMI family) is :class:`jaxdelay.lmi.conditions.Condition`.
 
+- :class:`ControllerKind`: ``"sof"`` or ``"dof"``, parsed in one place (:meth:`ControllerKind.parse`).
 - :class:`Controller`: a static gain F (SOF) or a dynamic controller (A_c, B_c, C_c, D_c) of order
   n_c (DOF), always carried as the static gain F̄ of the plant it acts on (the system itself for
   SOF, its augmentation for DOF; NOTES.md "Theorem 2 / Corollary 2").
@@ -36,6 +37,34 @@ def _as_float_matrix(M, what: str) -> np.ndarray:
     return A
 
 
+class ControllerKind(str, enum.Enum):
+    """Static (``"sof"``) or dynamic (``"dof"``) output feedback. A ``str`` enum: it equals, prints
+    and serialises as its value, so files keep the plain strings."""
+
+    SOF = "sof"
+    DOF = "dof"
+
+    @classmethod
+    def parse(cls, value, field: str = "controller", source: str | None = None) -> "ControllerKind":
+        """The kind named by ``value`` (a ControllerKind or the string ``"sof"`` / ``"dof"``); anything
+        else is an :class:`~jaxdelay.errors.InputError` naming ``field`` (and ``source``, a file)."""
+        try:
+            return cls(value)
+        except (ValueError, TypeError):
+            raise InputError(f"must be \"sof\" (static output feedback) or \"dof\" (dynamic), got {value!r}",
+                             source, field) from None
+
+    @property
+    def is_dof(self) -> bool:
+        return self is ControllerKind.DOF
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Controller:
     """An output-feedback controller, as the static gain F̄ of the plant it acts on.
@@ -46,19 +75,18 @@ class Controller:
 
     Attributes
     ----------
-    kind : ``"sof"`` or ``"dof"``.
+    kind : :class:`ControllerKind` (equal to the strings ``"sof"`` / ``"dof"``).
     Fbar : the static gain of the plant the LMI is written for (read-only array).
     m, p : inputs and measured outputs of the (unaugmented) plant.
     """
 
-    kind: str
+    kind: ControllerKind
     Fbar: np.ndarray
     m: int
     p: int
 
     def __post_init__(self):
-        if self.kind not in ("sof", "dof"):
-            raise InputError(f"controller kind must be 'sof' or 'dof', got {self.kind!r}", field="controller")
+        object.__setattr__(self, "kind", ControllerKind.parse(self.kind, "controller"))
         F = _as_float_matrix(self.Fbar, "F" if self.kind == "sof" else "F̄")
         object.__setattr__(self, "Fbar", F)
         if F.shape[0] < self.m or F.shape[1] < self.p or F.shape[0] - self.m != F.shape[1] - self.p:
@@ -114,12 +142,9 @@ class Controller:
     @classmethod
     def from_dict(cls, data: Mapping) -> "Controller":
         """Inverse of :meth:`to_dict` (the certificate's ``controller`` object)."""
-        kind = data.get("kind")
-        if kind == "sof":
-            return cls.sof(data["F"])
-        if kind == "dof":
+        if ControllerKind.parse(data.get("kind"), "controller.kind").is_dof:
             return cls.dof(data.get("Ac"), data.get("Bc"), data.get("Cc"), data["Dc"])
-        raise InputError(f"controller kind must be 'sof' or 'dof', got {kind!r}", field="controller.kind")
+        return cls.sof(data["F"])
 
     # -- views ----------------------------------------------------------------------------------
     @property

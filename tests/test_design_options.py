@@ -30,3 +30,33 @@ def test_rate_bound_at_least_one_uses_the_one_rule():
     fallback = [n for n in r.notes if "cannot help" in n]
     assert r.condition == "corollary1" and r.d is None and len(fallback) == 1 and "Corollary 1" in fallback[0]
     assert r.certified and r.certificate.d is None and r.certificate.Q is None
+
+
+def test_controller_kind_is_parsed_in_one_place():
+    """design() and sweep specs take ControllerKind or its strings; anything else is an InputError
+    naming the field; the kind compares, prints and serialises as the plain string."""
+    import json
+
+    from jaxdelay import ControllerKind
+    assert ControllerKind.parse("dof") is ControllerKind.DOF and ControllerKind.parse(ControllerKind.SOF) is ControllerKind.SOF
+    assert ControllerKind.DOF == "dof" and f"{ControllerKind.DOF}" == "dof" and json.dumps(ControllerKind.SOF) == '"sof"'
+    s = load_system("paper:2")
+    for bad in ("SOF", "static", 1, None):
+        with pytest.raises(InputError) as e:
+            design(s, 0.3, controller=bad)
+        assert e.value.field == "controller" and "sof" in str(e.value)
+    r = design(s, 0.3, controller=ControllerKind.SOF, max_iter=1, starts=1)
+    assert r.certified and r.controller["kind"] == "sof"
+
+
+def test_sweep_spec_stores_the_parsed_controller_kind(tmp_path):
+    from jaxdelay import ControllerKind
+    from jaxdelay.sweep import load_spec
+    body = 'system = "paper:2"\ncondition = "corollary1"\n{ctrl}[grid]\nh_max = [0.2]\ngamma = [2.0]\n'
+    (tmp_path / "a.toml").write_text(body.format(ctrl='controller = "dof"\nnc = 1\n'))
+    spec = load_spec(tmp_path / "a.toml")
+    assert spec.controller is ControllerKind.DOF and spec.canonical()["controller"] == "dof"
+    (tmp_path / "b.toml").write_text(body.format(ctrl='controller = "static"\n'))
+    with pytest.raises(InputError) as e:
+        load_spec(tmp_path / "b.toml")
+    assert e.value.field == "controller" and e.value.source and "b.toml" in e.value.source

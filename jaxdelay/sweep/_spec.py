@@ -18,6 +18,7 @@ import numpy as np
 from .._matrix import as_matrix
 from .._system import System, load_system, augment, gain_shape_error
 from ..errors import InputError
+from ..types import ControllerKind
 
 TOP_KEYS = ("name", "description", "system", "controller", "nc", "condition", "gain", "grid", "design", "screen", "solvers")
 SOLVERS = ("CLARABEL", "SCS", "MOSEK")
@@ -39,7 +40,7 @@ class SweepSpec:
     description: str
     system_ref: str
     system: System
-    controller: str            # "sof" | "dof"
+    controller: ControllerKind  # SOF | DOF (equal to the strings "sof" / "dof")
     nc: int | None
     rate_bound: bool           # Theorem 1/2 (d axis) vs Corollary 1/2
     gain: Any
@@ -173,7 +174,7 @@ def _is_num(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))
 
 
-def _gain(value, spec_path: Path, source: str, system: System, controller: str, nc: int | None):
+def _gain(value, spec_path: Path, source: str, system: System, controller: ControllerKind, nc: int | None):
     """An F array (SOF) or a DOF dict, from a matrix literal, a table, or a certificate file."""
     if isinstance(value, str):
         from ..certificate import load_certificate
@@ -187,7 +188,7 @@ def _gain(value, spec_path: Path, source: str, system: System, controller: str, 
         value = {k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in cert.controller.items()}
         kind = value.get("kind")
         if kind != controller:
-            raise InputError(f"the certificate {str(p)!r} holds a {kind} controller but controller = {controller!r}", source, "gain")
+            raise InputError(f"the certificate {str(p)!r} holds a {kind} controller but controller = {controller.value!r}", source, "gain")
         if kind == "sof":
             value = value["F"]
     if controller == "sof":
@@ -286,11 +287,9 @@ def _spec_system(sysref, base: Path, source: str) -> tuple[str, System]:
         raise InputError(f"{e}", source, "system") from None
 
 
-def _spec_controller(data: dict, source: str) -> tuple[str, int | None]:
+def _spec_controller(data: dict, source: str) -> tuple[ControllerKind, int | None]:
     """(controller kind, nc as given) of the spec."""
-    controller = data.get("controller", "sof")
-    if controller not in ("sof", "dof"):
-        raise InputError(f"must be \"sof\" or \"dof\", got {controller!r}", source, "controller")
+    controller = ControllerKind.parse(data.get("controller", "sof"), "controller", source)
     nc = data.get("nc")
     if controller == "dof":
         if "gain" not in data and nc is None:

@@ -18,7 +18,7 @@ from ..certificate import Certificate, condition_name, dof_controller, sof_contr
 from ..errors import InputError
 from .._search import largest_h
 from ..lmi.analysis import certify_values, check_rate, resolve_condition, solve_fixed_gain
-from ..types import SolveCount
+from ..types import ControllerKind, SolveCount
 from ..verification import verify
 from ._default import RTOL_STEP, RTOL_WINDOW, WINDOW, descend
 from ._result import DesignResult
@@ -39,8 +39,6 @@ def _check(h_max, gamma, controller, nc, method, gain_bound, gain_bound_kind, de
         raise InputError(f"h_max must be a finite number > 0, got {h_max}", field="h_max")
     if gamma is not None and not (isinstance(gamma, (int, float)) and math.isfinite(gamma) and gamma > 0):
         raise InputError(f"gamma must be a finite number > 0, got {gamma}", field="gamma")
-    if controller not in ("sof", "dof"):
-        raise InputError(f"controller must be 'sof' or 'dof', got {controller!r}", field="controller")
     if controller == "dof" and nc is not None and (int(nc) != nc or nc < 1):
         raise InputError(f"a DOF design needs an integer order nc >= 1, got {nc}", field="nc")
     if method not in ("default", "paper"):
@@ -115,7 +113,8 @@ def design(system: System, h_max: float, d: float | None = None, *, controller: 
     ----------
     system : the plant.
     h_max, d : delay bound and delay-rate bound (None for Corollary 1/2).
-    controller, nc : ``"sof"`` or ``"dof"`` (then nc ≥ 1 controller states; default nc = n, as the CLI).
+    controller, nc : :class:`~jaxdelay.types.ControllerKind` or its string, ``"sof"`` or ``"dof"`` (then nc ≥ 1
+        controller states; default nc = n, as the CLI).
     gamma : None minimises γ; a value asks for any controller reaching it (stops there).
     method : ``"default"`` (screened starts + monotone convex-overbounding descent) or ``"paper"``
         (Algorithm 1, see :func:`jaxdelay.synthesis.algorithm1`).
@@ -141,6 +140,7 @@ def design(system: System, h_max: float, d: float | None = None, *, controller: 
     -------
     DesignResult; ``certified`` only when the certificate passed the exact verifier.
     """
+    controller = ControllerKind.parse(controller)
     _check(h_max, gamma, controller, nc, method, gain_bound, gain_bound_kind, decay)
     if controller == "dof" and nc is None:
         nc = system.n  # the CLI's default too
