@@ -55,6 +55,7 @@ _LAZY = {
     "design_max_h": "jaxdelay.synthesis",
     "norm_design": "jaxdelay.synthesis._norm_design",
     "DesignResult": "jaxdelay.synthesis",
+    "DesignOptions": "jaxdelay.synthesis._options",
     "AnalysisResult": "jaxdelay.lmi.analysis",
     "run_sweep": "jaxdelay.sweep",
     "load_spec": "jaxdelay.sweep",

@@ -83,5 +83,5 @@ def test_dynamics_reaches_the_paper_condition_start(monkeypatch):
                             "corollary2", 0, [], None, [], {})
     monkeypatch.setattr(dmod, "design", fake)
     r = design(load_system("paper:2"), 0.3, controller="dof", nc=1, condition="wirtinger", dynamics=True, explore=True)
-    assert seen.get("dynamics") is True and seen.get("controller") == "dof"
+    assert seen["options"].dynamics is True and seen.get("controller") == "dof"
     assert not r.certified

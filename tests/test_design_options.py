@@ -60,3 +60,37 @@ def test_sweep_spec_stores_the_parsed_controller_kind(tmp_path):
     with pytest.raises(InputError) as e:
         load_spec(tmp_path / "b.toml")
     assert e.value.field == "controller" and e.value.source and "b.toml" in e.value.source
+
+
+def test_design_options_object_gives_the_same_design_as_the_keywords():
+    from jaxdelay import DesignOptions
+    s = load_system("paper:2")
+    kw = dict(max_iter=3, starts=2, seed=1)
+    a = design(s, 0.3, **kw)
+    b = design(s, 0.3, options=DesignOptions(**kw))
+    assert a.certified and b.gamma == a.gamma and b.iterations == a.iterations and b.sdp_solves == a.sdp_solves
+    # an option given twice (keyword and options=) is refused, naming it
+    with pytest.raises(InputError) as e:
+        design(s, 0.3, starts=1, options=DesignOptions(**kw))
+    assert e.value.field == "starts" and "once" in str(e.value)
+
+
+@pytest.mark.parametrize("kw, field", [({"method": "magic"}, "method"), ({"gain_bound": -1.0}, "gain_bound"),
+                                       ({"gain_bound_kind": "frobenius"}, "gain_bound_kind"), ({"decay": -0.1}, "decay"),
+                                       ({"method": "paper", "dynamics": True}, "dynamics"),
+                                       ({"method": "paper", "starts": 2}, "starts"), ({"progress": 3}, "progress")])
+def test_design_options_validate_once_at_construction(kw, field):
+    from jaxdelay import DesignOptions
+    with pytest.raises(InputError) as e:
+        DesignOptions(**kw)
+    assert e.value.field == field
+    o = DesignOptions(method="paper", max_iter=5)
+    assert o.with_(max_iter=7).max_iter == 7 and o.budget(60) == 5 and DesignOptions().budget(60) == 60
+    with pytest.raises(InputError):
+        o.with_(seed=4)            # still the paper method: a changed copy is validated again
+
+
+def test_dynamics_is_refused_for_a_static_controller():
+    with pytest.raises(InputError) as e:
+        design(load_system("paper:2"), 0.3, dynamics=True)
+    assert e.value.field == "dynamics" and "dof" in str(e.value)

@@ -323,7 +323,7 @@ def _design(system, h, d, dof, warm, condition, dynamics=False):
     from ..synthesis import design
 
     kw = {"controller": "dof" if dof else "sof", "nc": 1 if dof else None, "starts": 1, "max_iter": 10,
-          "condition": condition, "dynamics": dynamics}
+          "condition": condition, "dynamics": bool(dynamics and dof)}  # design() refuses dynamics for SOF
     if warm is not None and warm.condition == condition.name:
         kw.update(warm_start=warm, explore=False)
     try:

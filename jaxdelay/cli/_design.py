@@ -59,7 +59,7 @@ def command(system, h_max, d, controller, nc, gamma, largest_hmax, method, max_i
     """
     from .._system import load_system
     from ..errors import InputError
-    from ..synthesis import design, design_max_h
+    from ..synthesis import DesignOptions, design, design_max_h
 
     out_p = check_writable(out)
     sys_ = load_system(system)
@@ -73,16 +73,15 @@ def command(system, h_max, d, controller, nc, gamma, largest_hmax, method, max_i
         raise InputError(f"must be >= 1, got {max_iter}", field="--max-iter")
     if objective == "norm":
         return _norm_command(sys_, h_max, controller, nc, out, as_json)
-    kw = dict(controller=controller, nc=nc, method=method, max_iter=max_iter, gain_bound=gain_bound,
-              gain_bound_kind=gain_bound_kind, decay=decay, progress=_progress(not quiet))
+    if dynamics and controller != "dof":
+        raise InputError("--dynamics is for --controller dof", field="--dynamics")
+    options = DesignOptions(method=method, max_iter=max_iter, gain_bound=gain_bound, gain_bound_kind=gain_bound_kind,
+                            decay=decay, progress=_progress(not quiet), dynamics=bool(dynamics))
+    kw = dict(controller=controller, nc=nc, options=options)
     if condition is not None:
         from ..lmi.conditions import get_condition
         get_condition(condition, dof=controller == "dof", d=d, field="--condition")
         kw["condition"] = condition
-    if dynamics:
-        if controller != "dof":
-            raise InputError("--dynamics is for --controller dof", field="--dynamics")
-        kw["dynamics"] = True
     if largest_hmax:
         if gamma is None:
             raise InputError("--largest-hmax needs --gamma", field="--largest-hmax")

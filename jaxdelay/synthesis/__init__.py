@@ -4,6 +4,7 @@
 certified h_max at a given γ; ``method="paper"`` runs the paper's Algorithm 1 faithfully.
 """
 from ._result import DesignResult
+from ._options import DesignOptions
 from ._design import design, design_max_h
 
-__all__ = ["design", "design_max_h", "DesignResult"]
+__all__ = ["design", "design_max_h", "DesignOptions", "DesignResult"]

@@ -28,6 +28,7 @@ from ..lmi import _solvers
 from ..lmi.analysis import CVX_OPS, EPS, lmi_ge, lmi_le, solve_fixed_gain
 from ..lmi.conditions import NUMPY, Condition
 from ..types import SolveCount
+from ._options import DesignOptions
 from ._result import DesignResult
 
 PROX = 1e-3  # weight of the proximal term ‖X − X₀‖²/scale: keeps the LK matrices near the point the step linearises at
@@ -99,36 +100,37 @@ def descend_condition(system, plant, dof, cert, h_max, d, cond, *, max_iter=12, 
     return best, hist, log, solves
 
 
-def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=None, gamma=None, max_iter=None,
-                           warm_start=None, progress=None, explore=True, notes=(), **paper_kw) -> DesignResult:
+def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=None, gamma=None,
+                           options: DesignOptions | None = None, notes=()) -> DesignResult:
     """:func:`jaxdelay.synthesis.design` under ``condition`` (a registry name or Condition).
 
-    Starting gains: the warm start's, and (when ``explore`` or the warm start does not certify) the
-    paper-condition design's; each is certified under ``condition`` by a fixed-gain SDP, then the best
-    one descends (:func:`descend_condition`, ``max_iter`` steps, default 12).
+    Starting gains: the warm start's, and (when ``options.explore`` or the warm start does not
+    certify) the paper-condition design's (run with the same ``options``); each is certified under
+    ``condition`` by a fixed-gain SDP, then the best one descends (:func:`descend_condition`,
+    ``options.max_iter`` steps, default 12).
     """
     from ..lmi.analysis import resolve_condition
     from ._design import _warm_gain, design
 
     t0 = time.perf_counter()
+    opts = DesignOptions() if options is None else options
     dof = controller == "dof"
     cond, d, more = resolve_condition(condition, dof, d)
     notes = list(notes) + more
     plant = augment(system, int(nc)) if dof else system
     cands, solves, log = [], SolveCount(), []
-    wF = _warm_gain(warm_start, dof, nc)
+    wF = _warm_gain(opts.warm_start, dof, nc)
     if wF is not None:
         c = _certify(system, plant, wF, dof, h_max, d, cond, solves)
         if c is not None:
             cands.append((c, "warm start"))
-    if explore or not cands:
-        base = design(system, h_max, d, controller=controller, nc=nc, gamma=None, max_iter=max_iter, warm_start=warm_start,
-                      progress=progress, explore=explore, **paper_kw)
+    if opts.explore or not cands:
+        base = design(system, h_max, d, controller=controller, nc=nc, gamma=None, options=opts)
         solves += base.solves
         log += base.log
         if "dynamics_started_gamma" in base.extra:  # design(..., dynamics=True) reached the paper-condition start
             g = base.extra["dynamics_started_gamma"]
-            notes.append(f"paper-condition start with the dynamics-started DOF design: "
+            notes.append("paper-condition start with the dynamics-started DOF design: "
                          + (f"γ {g:.6g} under {base.condition}" if g is not None else "no certified dynamic controller"))
         if base.certificate is not None:
             c = _certify(system, plant, base.certificate.gain(), dof, h_max, d, cond, solves)
@@ -139,8 +141,8 @@ def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=
                             [f"no starting gain could be certified under {cond.name} at this h_max"], "default", cond.name,
                             solves, log, None, notes)
     start, origin = min(cands, key=lambda x: x[0].gamma)
-    best, hist, lg, ns = descend_condition(system, plant, dof, start, h_max, d, cond, max_iter=12 if max_iter is None else max_iter,
-                                           gamma_target=gamma, progress=progress)
+    best, hist, lg, ns = descend_condition(system, plant, dof, start, h_max, d, cond, max_iter=opts.budget(12),
+                                           gamma_target=gamma, progress=opts.progress)
     solves += ns
     ok = gamma is None or best.gamma <= gamma * (1 + 1e-9)
     reasons = [] if ok else [f"best certified γ {best.gamma:.6g} under {cond.name} is above the requested {gamma:.6g}"]

@@ -20,6 +20,7 @@ from .._search import largest_h
 from ..lmi.analysis import certify_values, check_rate, resolve_condition, solve_fixed_gain
 from ..types import ControllerKind, SolveCount
 from ..verification import verify
+from ._options import DesignOptions
 from ._default import RTOL_STEP, RTOL_WINDOW, WINDOW, descend
 from ._result import DesignResult
 from ._start import search_start
@@ -30,7 +31,8 @@ PROBE_ITER = 4         # iterations each start gets before the best one is conti
 POLISH_ROUNDS = 3      # fixed-gain analyses of the end point that may restart the descent (P re-optimised)
 
 
-def _check(h_max, gamma, controller, nc, method, gain_bound, gain_bound_kind, decay):
+def _check(h_max, gamma, controller, nc):
+    """The problem's own arguments (the search options check themselves: :class:`DesignOptions`)."""
     from .._limits import check_gamma, check_h_max
 
     check_h_max(h_max)
@@ -39,17 +41,8 @@ def _check(h_max, gamma, controller, nc, method, gain_bound, gain_bound_kind, de
         raise InputError(f"h_max must be a finite number > 0, got {h_max}", field="h_max")
     if gamma is not None and not (isinstance(gamma, (int, float)) and math.isfinite(gamma) and gamma > 0):
         raise InputError(f"gamma must be a finite number > 0, got {gamma}", field="gamma")
-    if controller == "dof" and nc is not None and (int(nc) != nc or nc < 1):
+    if controller.is_dof and nc is not None and (int(nc) != nc or nc < 1):
         raise InputError(f"a DOF design needs an integer order nc >= 1, got {nc}", field="nc")
-    if method not in ("default", "paper"):
-        raise InputError(f"method must be 'default' or 'paper', got {method!r}", field="method")
-    if gain_bound is not None and not (math.isfinite(gain_bound) and gain_bound > 0):
-        raise InputError(f"gain_bound must be a finite number > 0, got {gain_bound}", field="gain_bound")
-    if gain_bound_kind not in ("spectral", "trace"):
-        raise InputError(f"gain_bound_kind must be 'spectral' (F'F < αI) or 'trace' (trace F'F < α), got {gain_bound_kind!r}",
-                         field="gain_bound_kind")
-    if decay is not None and not (math.isfinite(decay) and decay >= 0):
-        raise InputError(f"decay must be a finite number >= 0, got {decay}", field="decay")
 
 
 def _is_paper(condition) -> bool:
@@ -103,7 +96,8 @@ def _cert_start(system, plant, F, dof, h_max, d, cond, count: SolveCount):
 def design(system: System, h_max: float, d: float | None = None, *, controller: str = "sof", nc: int | None = None,
            gamma: float | None = None, method: str = "default", max_iter: int | None = None, gain_bound: float | None = None,
            gain_bound_kind: str = "spectral", decay: float | None = None, warm_start=None, progress=None, seed: int = 0,
-           starts: int = 3, explore: bool = True, condition=None, dynamics: bool = False) -> DesignResult:
+           starts: int = 3, explore: bool = True, condition=None, dynamics: bool = False,
+           options: DesignOptions | None = None) -> DesignResult:
     """Design a static (SOF) or dynamic (DOF, order nc) output-feedback H∞ controller.
 
     Theorem 1 (d given: 0 < h(t) ≤ h_max, ḣ ≤ d) or Corollary 1 (d None: any delay rate) of
@@ -113,90 +107,91 @@ def design(system: System, h_max: float, d: float | None = None, *, controller: 
     ----------
     system : the plant.
     h_max, d : delay bound and delay-rate bound (None for Corollary 1/2).
-    controller, nc : :class:`~jaxdelay.types.ControllerKind` or its string, ``"sof"`` or ``"dof"`` (then nc ≥ 1
-        controller states; default nc = n, as the CLI).
+    controller, nc : :class:`~jaxdelay.types.ControllerKind` or its string, ``"sof"`` or ``"dof"``
+        (then nc ≥ 1 controller states; default nc = n, as the CLI).
     gamma : None minimises γ; a value asks for any controller reaching it (stops there).
-    method : ``"default"`` (screened starts + monotone convex-overbounding descent) or ``"paper"``
-        (Algorithm 1, see :func:`jaxdelay.synthesis.algorithm1`).
-    max_iter : descent iterations in all (default 28; Algorithm 1: k_max, default 3000).
-    gain_bound, gain_bound_kind : optional F'F < αI (``"spectral"``) or trace(F'F) < α (``"trace"``).
-    decay : optional decay rate σ ≥ 0: the (1,1) block gets +σP during the design (eq. 29's shift);
-        the certificate itself is of the unshifted condition.
-    warm_start : a previous DesignResult or Certificate (its gain is tried first).
-    explore : when False and the warm start certifies here, descend from it only (no screen, no
-        continuation): what sweeps along h_max want.
-    dynamics : DOF only: also run the dynamics-started design (a fixed-order controller minimising
-        the largest constant-delay H∞ norm, :func:`jaxdelay.norm_design`, certified by a balanced
-        fixed-controller SDP, then the descent) and return the better of it and the SOF-started
-        design, with both γ in ``extra``. Off by default: it costs minutes (JAX compilation and
-        thousands of norm evaluations), and on the paper's examples its controllers have not yet
-        been certified (see the issue-10 note).
     condition : None (the paper's) or another registered condition (``"wirtinger"``,
         ``"bessel-legendre-N"``): the paper's design warm-starts a verified descent under it
         (:mod:`._condition_descent`).
+    options : a :class:`DesignOptions` with every search option below (then leave those keywords
+        out); or give them as keywords:
+    method : ``"default"`` (screened starts + monotone convex-overbounding descent) or ``"paper"``
+        (Algorithm 1, see :func:`jaxdelay.synthesis.algorithm1`).
+    max_iter : descent iterations in all (default 60; Algorithm 1: k_max, default 3000).
+    gain_bound, gain_bound_kind : optional F'F < αI (``"spectral"``) or trace(F'F) < α (``"trace"``).
+    decay : optional decay rate σ ≥ 0: the (1,1) block gets +σP during the design (eq. 29's shift);
+        the certificate itself is of the unshifted condition.
     progress : callable receiving dicts with ``iteration, gamma, lambda, phase``.
+    warm_start : default method: a previous DesignResult or Certificate (its gain is tried first).
+    seed, starts : default method: the screen's seed, and how many certified starts are probed.
+    explore : default method: when False and the warm start certifies here, descend from it only
+        (no screen, no continuation): what sweeps along h_max want.
+    dynamics : default method, DOF only: also run the dynamics-started design (a fixed-order
+        controller minimising the largest constant-delay H∞ norm, :func:`jaxdelay.norm_design`,
+        certified by a balanced fixed-controller SDP, then the descent) and return the better of it
+        and the SOF-started design, with both γ in ``extra``. Off by default: it costs minutes (JAX
+        compilation and thousands of norm evaluations), and on the paper's examples its controllers
+        have not yet been certified (see the issue-10 note).
 
     Returns
     -------
     DesignResult; ``certified`` only when the certificate passed the exact verifier.
     """
     controller = ControllerKind.parse(controller)
-    _check(h_max, gamma, controller, nc, method, gain_bound, gain_bound_kind, decay)
-    if controller == "dof" and nc is None:
+    opts = DesignOptions.from_keywords(options, method=method, max_iter=max_iter, gain_bound=gain_bound,
+                                       gain_bound_kind=gain_bound_kind, decay=decay, progress=progress,
+                                       warm_start=warm_start, seed=seed, starts=starts, explore=explore,
+                                       dynamics=dynamics).check_for(controller.is_dof)
+    _check(h_max, gamma, controller, nc)
+    if controller.is_dof and nc is None:
         nc = system.n  # the CLI's default too
-    if method == "paper":
-        ignored = [k for k, v, dflt in (("warm_start", warm_start, None), ("seed", seed, 0), ("starts", starts, 3),
-                                        ("explore", explore, True)) if (v is not None if dflt is None else v != dflt)]
-        if ignored:
-            raise InputError(f"method='paper' (Algorithm 1 from F₀ = 0) does not use {', '.join(ignored)}; "
-                             "drop them or use method='default'", field=ignored[0])
-    d = check_rate(d, True)
+    return _run(system, h_max, check_rate(d, True), controller, nc, gamma, condition, opts)
+
+
+def _run(system, h_max, d, controller: ControllerKind, nc, gamma, condition, opts: DesignOptions) -> DesignResult:
+    """:func:`design` once its arguments are checked: the condition's descent, Algorithm 1, or the default method."""
     notes = []
     if d is not None and d >= 1:  # the d ≥ 1 rule (Condition.resolve_rate): the any-rate form, d dropped
-        resolved, d, notes = resolve_condition(condition, controller == "dof", d)
+        resolved, d, notes = resolve_condition(condition, controller.is_dof, d)
         condition = None if _is_paper(resolved) else resolved
     if condition is not None and not _is_paper(condition):
         from ._condition_descent import design_under_condition
-        return design_under_condition(system, h_max, d, condition, controller=controller, nc=nc, gamma=gamma, max_iter=max_iter,
-                                      warm_start=warm_start, progress=progress, explore=explore, notes=notes, method=method,
-                                      gain_bound=gain_bound, gain_bound_kind=gain_bound_kind, decay=decay, seed=seed, starts=starts,
-                                      dynamics=dynamics)
-    if method == "paper":
+        return design_under_condition(system, h_max, d, condition, controller=controller, nc=nc, gamma=gamma,
+                                      options=opts, notes=notes)
+    if opts.method == "paper":
         from ._paper import design_paper
-        r = design_paper(system, h_max, d, controller=controller, nc=nc, gamma=gamma, max_iter=max_iter,
-                         gain_bound=gain_bound, gain_bound_kind=gain_bound_kind, decay=decay, progress=progress)
+        r = design_paper(system, h_max, d, controller=controller, nc=nc, gamma=gamma, max_iter=opts.max_iter,
+                         gain_bound=opts.gain_bound, gain_bound_kind=opts.gain_bound_kind, decay=opts.decay,
+                         progress=opts.progress)
         r.notes = notes + r.notes
         return r
     t0 = time.perf_counter()
     count = SolveCount()  # every SDP of this design, whichever stage ran it
-    if controller == "dof":
-        r = _design_dof(system, h_max, d, int(nc), gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start,
-                        progress, seed, starts, count, explore, dynamics)
+    if controller.is_dof:
+        r = _design_dof(system, h_max, d, int(nc), gamma, opts, count)
     else:
-        r = _design_sof(system, system, False, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay,
-                        _warm_gain(warm_start, False, None), progress, seed, starts, count, explore=explore)
+        r = _design_sof(system, system, False, h_max, d, gamma, opts, count,
+                        warm_F=_warm_gain(opts.warm_start, False, None))
     r.notes = notes + r.notes
     r.wall_time = time.perf_counter() - t0
     return r
 
 
-def _design_sof(system, plant, dof, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_F, progress,
-                seed, starts, count: SolveCount, start_cert=None, explore=True):
+def _design_sof(system, plant, dof, h_max, d, gamma, opts: DesignOptions, count: SolveCount, *, warm_F=None,
+                start_cert=None):
     """The default method on ``plant`` (the system itself, or its augmentation for DOF). Every SDP it
     solves is added to ``count``, which the result reports (shared by the stages of one design)."""
     t0 = time.perf_counter()
     cond = condition_name(dof, d is not None)
-    max_iter = DEFAULT_MAX_ITER if max_iter is None else int(max_iter)
     log, notes = [], []
     # 1. starting certificates: the given one, the warm start, the screened gains
-    candidates, screened = _starting_certificates(system, plant, dof, h_max, d, cond, gamma, gain_bound,
-                                                  gain_bound_kind, warm_F, seed, starts, start_cert, explore, count)
+    candidates, screened = _starting_certificates(system, plant, dof, h_max, d, cond, gamma, opts, warm_F, start_cert,
+                                                  count)
     start_info = {"screened": len(screened), "certified_starts": len(candidates)}
     if not candidates:
-        cont = None if not explore else _continuation(system, plant, dof, h_max, d, cond, screened, gain_bound,
-                                                      gain_bound_kind, decay, progress, count)
+        cont = None if not opts.explore else _continuation(system, plant, dof, h_max, d, cond, screened, opts, count)
         if cont is None:
-            why = "" if not explore else ", even by continuation from smaller h_max"
+            why = "" if not opts.explore else ", even by continuation from smaller h_max"
             return DesignResult(False, None, h_max, d, None, 0, [], "infeasible_start", time.perf_counter() - t0, None,
                                 [f"no starting gain could be certified at this h_max{why}"], "default", cond, count, log,
                                 None, notes, start_info)
@@ -205,16 +200,15 @@ def _design_sof(system, plant, dof, h_max, d, gamma, max_iter, gain_bound, gain_
         log.append({"phase": "continuation", "iterations": it_c})
     candidates.sort(key=lambda x: x[0].gamma)
     # 2. probe the best few starts, continue the best one until it converges, polish with a last analysis
-    run = _descend_starts(system, plant, dof, candidates[: max(starts, 1)], h_max, d, gamma, max_iter, gain_bound,
-                          gain_bound_kind, decay, cond, progress, count)
+    run = _descend_starts(system, plant, dof, candidates[: max(opts.starts, 1)], h_max, d, gamma,
+                          opts.budget(DEFAULT_MAX_ITER), cond, opts, count)
     if run["origin"] is not None:
         start_info["chosen"] = run["origin"]
-    return _sof_result(system, dof, h_max, d, gamma, cond, run, count, log + run["log"],
-                       notes + run["notes"], start_info, t0)
+    return _sof_result(system, dof, h_max, d, gamma, cond, run, count, log + run["log"], notes + run["notes"],
+                       start_info, t0)
 
 
-def _starting_certificates(system, plant, dof, h_max, d, cond, gamma, gain_bound, gain_bound_kind, warm_F, seed, starts,
-                           start_cert, explore, count):
+def _starting_certificates(system, plant, dof, h_max, d, cond, gamma, opts: DesignOptions, warm_F, start_cert, count):
     """(candidates [(cert, origin)], screened gains [(lower bound, F)]) of step 1."""
     candidates = []
     if start_cert is not None:
@@ -225,21 +219,28 @@ def _starting_certificates(system, plant, dof, h_max, d, cond, gamma, gain_bound
             candidates.append((c, "warm start"))
     screened = []
     if start_cert is None and not (candidates and gamma is not None and candidates[0][0].gamma <= gamma) \
-            and (explore or not candidates):
-        screened = search_start(plant, h_max, keep=max(starts, 1) + 2, seed=seed,
-                                around=None if warm_F is None else warm_F)
-        screened = [(lb, _into_bound(F, gain_bound, gain_bound_kind)) for lb, F in screened]
-        for lb, F in screened:
-            if not _within_bound(F, gain_bound, gain_bound_kind):
-                continue
-            c, _ = _cert_start(system, plant, F, dof, h_max, d, cond, count)
-            if c is not None:
-                candidates.append((c, f"screen (lower bound {lb:.4g})"))
-            if len(candidates) >= starts:
-                break
-    if explore and candidates and start_cert is None:
-        candidates += _ray_search(system, plant, dof, h_max, d, cond, candidates, gain_bound, gain_bound_kind, count)
+            and (opts.explore or not candidates):
+        screened = _screen(system, plant, dof, h_max, d, cond, opts, warm_F, candidates, count)
+    if opts.explore and candidates and start_cert is None:
+        candidates += _ray_search(system, plant, dof, h_max, d, cond, candidates, opts, count)
     return candidates, screened
+
+
+def _screen(system, plant, dof, h_max, d, cond, opts: DesignOptions, warm_F, candidates, count):
+    """The batched screen's best gains (scaled into the gain bound); those that certify are appended
+    to ``candidates`` until there are ``opts.starts``. Returns the screened [(lower bound, F)]."""
+    screened = search_start(plant, h_max, keep=max(opts.starts, 1) + 2, seed=opts.seed,
+                            around=None if warm_F is None else warm_F)
+    screened = [(lb, _into_bound(F, opts.gain_bound, opts.gain_bound_kind)) for lb, F in screened]
+    for lb, F in screened:
+        if not _within_bound(F, opts.gain_bound, opts.gain_bound_kind):
+            continue
+        c, _ = _cert_start(system, plant, F, dof, h_max, d, cond, count)
+        if c is not None:
+            candidates.append((c, f"screen (lower bound {lb:.4g})"))
+        if len(candidates) >= opts.starts:
+            break
+    return screened
 
 
 def _sof_result(system, dof, h_max, d, gamma, cond, run, count, log, notes, start_info, t0) -> DesignResult:
@@ -257,7 +258,7 @@ def _sof_result(system, dof, h_max, d, gamma, cond, run, count, log, notes, star
                         notes, start_info, convergence=run["convergence"])
 
 
-def _ray_search(system, plant, dof, h_max, d, cond, candidates, gain_bound, gain_bound_kind, count, tries=2):
+def _ray_search(system, plant, dof, h_max, d, cond, candidates, opts: DesignOptions, count, tries=2):
     """Scale the best certified gains along their ray (×√10 per step, both ways) while γ improves.
 
     The screen finds good directions; the LMI is often far more sensitive to the gain's magnitude
@@ -269,7 +270,7 @@ def _ray_search(system, plant, dof, h_max, d, cond, candidates, gain_bound, gain
             best, k = c0, 1
             while k <= 8:
                 F = F0 * step ** k
-                if not _within_bound(F, gain_bound, gain_bound_kind):
+                if not _within_bound(F, opts.gain_bound, opts.gain_bound_kind):
                     break
                 c, _ = _cert_start(system, plant, F, dof, h_max, d, cond, count)
                 if c is None or c.gamma >= best.gamma * (1 - 1e-3):
@@ -297,18 +298,18 @@ def _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, decay, count):
     return (min(cands, key=lambda x: x.gamma) if cands else None), (None if c2 is None else c2.gamma)
 
 
-def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, cond,
-                    progress, count):
+def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, cond, opts: DesignOptions, count):
     """Descend from each start for a few iterations (labelled restarts), then continue the best one until
-    :func:`._default.converged` or the budget, and polish: a fixed-gain analysis of the end point
-    re-optimises P, Q, R, S for its gain; when that lowers γ the descent restarts from there.
+    :func:`._default.converged` or the budget (``max_iter``), and polish: a fixed-gain analysis of the
+    end point re-optimises P, Q, R, S for its gain; when that lowers γ the descent restarts from there.
 
     Returns a dict: cert, history (γ of the chosen start, then every accepted step), iterations,
     solves (``count``, to which every SDP here is added), log, origin, notes, convergence (``stop``,
     ``window_change``, ``last_step``, ``text``).
     """
     budget = max(int(max_iter), 1)
-    kw = dict(gamma_target=gamma, gain_bound=gain_bound, gain_bound_kind=gain_bound_kind, decay=decay, progress=progress)
+    kw = dict(gamma_target=gamma, gain_bound=opts.gain_bound, gain_bound_kind=opts.gain_bound_kind, decay=opts.decay,
+              progress=opts.progress)
     out = {"cert": None, "history": [], "iterations": 0, "solves": count, "log": [], "origin": None, "notes": []}
     if not starts:
         out["convergence"] = None
@@ -397,39 +398,52 @@ def _convergence(info, iterations, budget, g_analysis, g_final):
             "gamma_analysis": g_analysis, "gamma": g_final, "text": text}
 
 
-def _continuation(system, plant, dof, h_max, d, cond, screened, gain_bound, gain_bound_kind, decay, progress, count):
+def _continuation(system, plant, dof, h_max, d, cond, screened, opts: DesignOptions, count):
     """No start certifies at h_max: certify one at a smaller h_max, then walk h_max up, descending at each.
     Returns (certificate at h_max, iterations) or None."""
     for lb, F in screened[:3]:
-        h = h_max
-        c = None
-        for _ in range(8):
-            h *= 0.5
-            c, _ = _cert_start(system, plant, F, dof, h, d, cond, count)
-            if c is not None:
-                break
+        c, h = _certify_below(system, plant, F, dof, h_max, d, cond, count)
         if c is None:
             continue
-        iters = 0
-        factor = 1.5
-        while h < h_max:
-            Fc, vals, hs, lg, ns = descend(plant, c.gain(), c.point.values(), h, d, max_iter=8, gain_bound=gain_bound,
-                                           gain_bound_kind=gain_bound_kind, decay=decay, progress=progress, it0=iters)
-            iters += len(lg)
-            count += ns
-            hn = min(h_max, h * factor)
-            cn, _ = _cert_start(system, plant, Fc, dof, hn, d, cond, count)
-            if cn is None:
-                factor = 1 + (factor - 1) / 2
-                if factor < 1.02:
-                    break
-                continue
-            c, h = cn, hn
-            if progress:
-                progress({"iteration": iters, "gamma": c.gamma, "lambda": None, "phase": f"continuation h_max={h:.4g}"})
+        c, h, iters = _walk_up(system, plant, dof, c, h, h_max, d, cond, opts, count)
         if h >= h_max and c is not None:
             return c, iters
     return None
+
+
+def _certify_below(system, plant, F, dof, h_max, d, cond, count):
+    """(certificate, h) of ``F`` at the first of h_max/2, h_max/4, … (eight halvings) where it certifies,
+    or (None, h) when none does."""
+    h, c = h_max, None
+    for _ in range(8):
+        h *= 0.5
+        c, _ = _cert_start(system, plant, F, dof, h, d, cond, count)
+        if c is not None:
+            break
+    return c, h
+
+
+def _walk_up(system, plant, dof, c, h, h_max, d, cond, opts: DesignOptions, count):
+    """From a certificate at h < h_max, descend a little and certify at a larger h (×1.5, the factor
+    halved towards 1 on failure) until h_max. Returns (last certificate, its h, descent iterations)."""
+    iters, factor, progress = 0, 1.5, opts.progress
+    while h < h_max:
+        Fc, vals, hs, lg, ns = descend(plant, c.gain(), c.point.values(), h, d, max_iter=8, gain_bound=opts.gain_bound,
+                                       gain_bound_kind=opts.gain_bound_kind, decay=opts.decay, progress=progress,
+                                       it0=iters)
+        iters += len(lg)
+        count += ns
+        hn = min(h_max, h * factor)
+        cn, _ = _cert_start(system, plant, Fc, dof, hn, d, cond, count)
+        if cn is None:
+            factor = 1 + (factor - 1) / 2
+            if factor < 1.02:
+                break
+            continue
+        c, h = cn, hn
+        if progress:
+            progress({"iteration": iters, "gamma": c.gamma, "lambda": None, "phase": f"continuation h_max={h:.4g}"})
+    return c, h, iters
 
 
 def _embed_sof(system, sof_cert: Certificate, nc: int):
@@ -456,36 +470,31 @@ def _embed_sof(system, sof_cert: Certificate, nc: int):
     return None
 
 
-def _design_dof(system, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start, progress, seed, starts,
-                count, explore=True, dynamics=False):
+def _design_dof(system, h_max, d, nc, gamma, opts: DesignOptions, count):
     """The default method for a DOF controller of order nc: the SOF design (half the budget), embedded
     exactly as the DOF start, then the descent on the augmented plant; never worse than that start."""
     t0 = time.perf_counter()
-    warm_F = _warm_gain(warm_start, True, nc)
-    if not explore and warm_F is not None:
+    warm_F = _warm_gain(opts.warm_start, True, nc)
+    if not opts.explore and warm_F is not None:
         # along a sweep: continue from the neighbour's DOF controller only
-        r = _design_sof(system, augment(system, nc), True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay,
-                        warm_F, progress, seed, starts, count, explore=False)
+        r = _design_sof(system, augment(system, nc), True, h_max, d, gamma, opts, count, warm_F=warm_F)
         r.wall_time = time.perf_counter() - t0
         return r
-    sof, max_iter = _sof_stage(system, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start, progress,
-                               seed, starts, explore, count)
+    sof, rest = _sof_stage(system, h_max, d, gamma, opts, count)
+    dof_opts = opts.with_(max_iter=rest, explore=True)  # the DOF stage always explores around its start
     plant = augment(system, nc)
     cond = condition_name(True, d is not None)
     start = _embed_sof(system, sof.certificate, nc) if sof.certificate is not None else None
     if start is None and warm_F is None:
-        r = _design_sof(system, plant, True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, None,
-                        progress, seed, starts, count)
+        r = _design_sof(system, plant, True, h_max, d, gamma, dof_opts, count)
         r.notes.append("the SOF design gave no certificate to start from; the DOF design started from screened gains")
     else:
-        r = _design_sof(system, plant, True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_F,
-                        progress, seed, starts, count, start_cert=start)
+        r = _design_sof(system, plant, True, h_max, d, gamma, dof_opts, count, warm_F=warm_F, start_cert=start)
     if start is not None and (not r.certified or r.gamma > start.gamma):
         _fall_back_to(r, start, gamma)  # never worse than the SOF it started from
     r.extra["sof_started_gamma"] = r.gamma if r.certified else None
-    if dynamics and explore and (gamma is None or not (r.certified and r.gamma <= gamma)):
-        r = _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_kind, decay,
-                              progress, seed, starts, cond, count)
+    if opts.dynamics and opts.explore and (gamma is None or not (r.certified and r.gamma <= gamma)):
+        r = _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, dof_opts, cond, count)
     r.iterations += sof.iterations
     r.extra["sof_gamma"] = sof.gamma
     r.extra["sof_iterations"] = sof.iterations
@@ -496,12 +505,11 @@ def _design_dof(system, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_ki
     return r
 
 
-def _sof_stage(system, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, warm_start, progress, seed, starts,
-               explore, count):
+def _sof_stage(system, h_max, d, gamma, opts: DesignOptions, count):
     """(the SOF design a DOF design starts from, the iterations left for the DOF descent): a verified
     SOF certificate at this very (h_max, d) handed in as ``warm_start`` is used as it is; otherwise the
     SOF is designed with half the budget (warm-started from the SOF part of ``warm_start``)."""
-    total = DEFAULT_MAX_ITER if max_iter is None else int(max_iter)
+    total, warm_start = opts.budget(DEFAULT_MAX_ITER), opts.warm_start
     wc = getattr(warm_start, "certificate", warm_start)
     if isinstance(wc, Certificate) and not wc.is_dof and wc.h_max == h_max and wc.d == d and \
             wc.uses_rate_bound == (d is not None) and verify(system, wc).certified:
@@ -513,8 +521,7 @@ def _sof_stage(system, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, d
     if warm_sof is None:
         warm_sof = _sof_part(warm_start, system)
     half = max(total // 2, 1)
-    sof = _design_sof(system, system, False, h_max, d, gamma, half, gain_bound, gain_bound_kind, decay, warm_sof,
-                      progress, seed, starts, count, explore=explore)
+    sof = _design_sof(system, system, False, h_max, d, gamma, opts.with_(max_iter=half), count, warm_F=warm_sof)
     return sof, total - half
 
 
@@ -527,20 +534,19 @@ def _fall_back_to(r: DesignResult, start: Certificate, gamma) -> None:
         r.reasons = [f"best certified γ {start.gamma:.6g} is above the requested {gamma:.6g}"]
 
 
-def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, max_iter, gain_bound, gain_bound_kind, decay,
-                      progress, seed, starts, cond, count):
+def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOptions, cond, count):
     """The second DOF design: the norm-optimal controller of order nc (:mod:`._norm_design`, started from
     the SOF design's gain among others), certified by a balanced fixed-controller SDP, then the descent
     from that certificate. Returns the better of it and ``r`` (the SOF-started design), with both γ."""
     from ._norm_design import certify_controller, norm_design
 
     statics = [sof.certificate.gain()] if sof.certificate is not None else None
-    nd = norm_design(system, h_max, nc, static_gains=statics, seed=seed)
+    nd = norm_design(system, h_max, nc, static_gains=statics, seed=opts.seed)
     r.extra["norm_design"] = {"norm_lower_bound": nd.norm, "origin": nd.origin, "stable": nd.stable,
                               "evaluations": nd.evaluations, "wall_time": nd.wall_time}
     r.extra["dynamics_started_gamma"] = None
-    if not (nd.stable and math.isfinite(nd.norm)) or (gain_bound is not None and not
-                                                     _within_bound(nd.controller.Fbar, gain_bound, gain_bound_kind)):
+    if not (nd.stable and math.isfinite(nd.norm)) or not _within_bound(nd.controller.Fbar, opts.gain_bound,
+                                                                       opts.gain_bound_kind):
         r.notes.append("dynamics-started design: the norm design gave no admissible controller")
         return r
     cert, _, ns, why = certify_controller(system, nd.controller, h_max, d, cond)
@@ -549,19 +555,23 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, max_iter, gain
         r.notes.append("dynamics-started design: the norm-optimal controller (constant-delay norm "
                        f"{nd.norm:.4g}) could not be certified: {'; '.join(why[:1])}")
         return r
-    r2 = _design_sof(system, plant, True, h_max, d, gamma, max_iter, gain_bound, gain_bound_kind, decay, None,
-                     progress, seed, starts, count, start_cert=cert)
+    r2 = _design_sof(system, plant, True, h_max, d, gamma, opts, count, start_cert=cert)
     g2 = r2.gamma if r2.certified else cert.gamma
     r.extra["dynamics_started_gamma"] = g2
     if g2 >= (r.gamma if r.certified else math.inf):
         return r
+    return _dynamics_won(system, r, r2, cert, nd.origin, gamma)
+
+
+def _dynamics_won(system, r, r2, cert, origin, gamma):
+    """``r2`` (the dynamics-started design, from ``cert``) as the result, carrying ``r``'s record."""
     if not r2.certified:  # the descent did not improve on (or lost) its start: keep the start
         r2.certified, r2.gamma, r2.certificate, r2.controller, r2.status, r2.reasons = \
             True, cert.gamma, cert, cert.controller, "certified", []
     r2.collapsed_to_sof = is_collapsed_to_sof(r2.certificate.gain(), system.m, system.p, rtol=1e-7)
     r2.extra = r.extra
     r2.iterations += r.iterations
-    r2.start = dict(r2.start or {}, chosen="norm design (" + nd.origin + ")")
+    r2.start = dict(r2.start or {}, chosen="norm design (" + origin + ")")
     r2.notes = [n for n in r.notes if "collapsed" not in n]
     r2.log = list(r.log) + [dict(e, branch="dynamics-started") for e in r2.log]
     if gamma is not None and r2.gamma > gamma * (1 + 1e-9):
@@ -582,14 +592,17 @@ def design_max_h(system: System, gamma: float, d: float | None = None, *, h_star
     """The largest h_max at which a controller with certified γ ≤ ``gamma`` was found.
 
     Brackets from ``h_start`` (doubling up / halving down), then bisects to relative width ``rtol``;
-    each design is warm-started from the largest certified one so far. The LMI need not be
-    monotone in h_max, so this is the largest value met, not a proof that none above exists.
-    Other keyword arguments are those of :func:`design`.
+    each design is warm-started from the largest certified one so far (default method). The LMI
+    need not be monotone in h_max, so this is the largest value met, not a proof that none above
+    exists. Other keyword arguments are those of :func:`design` (``options=`` included);
+    ``progress`` receives one entry per design.
     """
     if not (isinstance(gamma, (int, float)) and math.isfinite(gamma) and gamma > 0):
         raise InputError(f"gamma must be a finite number > 0, got {gamma}", field="gamma")
     t0 = time.perf_counter()
-    warm = kw.pop("warm_start", None)
+    problem = {k: kw.pop(k) for k in ("controller", "nc", "condition") if k in kw}
+    opts = DesignOptions.from_keywords(kw.pop("options", None), **kw)
+    warm = opts.warm_start
     best = None
     hist = []
     iters, count = 0, SolveCount()
@@ -598,7 +611,8 @@ def design_max_h(system: System, gamma: float, d: float | None = None, *, h_star
         nonlocal best, iters, warm, count
         wc = getattr(warm, "certificate", warm)
         settled = wc is not None and getattr(wc, "gamma", math.inf) <= gamma * (1 + 1e-9)
-        r = design(system, h, d, gamma=gamma, warm_start=warm, explore=not settled, **kw)
+        o = opts.with_(warm_start=warm, explore=not settled) if opts.method == "default" else opts
+        r = design(system, h, d, gamma=gamma, options=o, **problem)
         iters += r.iterations
         count += r.solves
         hist.append({"h_max": h, "certified": r.certified, "gamma": r.gamma, "iterations": r.iterations})
@@ -614,7 +628,7 @@ def design_max_h(system: System, gamma: float, d: float | None = None, *, h_star
     wall = time.perf_counter() - t0
     if best is None:
         return DesignResult(False, None, None, d, None, iters, [], "not_certified", wall, None,
-                            [f"no h_max >= 1e-3 found with certified γ <= {gamma:g}"], kw.get("method", "default"),
+                            [f"no h_max >= 1e-3 found with certified γ <= {gamma:g}"], opts.method,
                             solves=count, extra={"h_history": hist})
     best.iterations, best.solves, best.wall_time = iters, count, wall
     best.extra["h_history"] = hist

@@ -1,0 +1,113 @@
+"""How :func:`jaxdelay.synthesis.design` searches: one frozen, validated options object.
+
+The problem (system, h_max, d, γ, controller kind and order, condition) stays in ``design``'s own
+arguments; everything about the search is here, checked once at construction. Each method refuses
+the options it would ignore (:meth:`DesignOptions.check_for`), so a typo'd combination is an error
+naming the option, not a silently different design.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable
+
+from ..errors import InputError
+
+METHODS = ("default", "paper")
+GAIN_BOUND_KINDS = ("spectral", "trace")
+# the options only the default method uses, with their defaults (method="paper" refuses other values)
+DEFAULT_ONLY = {"warm_start": None, "seed": 0, "starts": 3, "explore": True, "dynamics": False}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DesignOptions:
+    """The search options of :func:`jaxdelay.synthesis.design`.
+
+    Attributes
+    ----------
+    method : ``"default"`` (screened starts + monotone convex-overbounding descent) or ``"paper"``
+        (Algorithm 1, :func:`jaxdelay.synthesis.algorithm1`).
+    max_iter : descent iterations in all (default 60, DOF: half for its SOF stage); Algorithm 1: k_max.
+    gain_bound, gain_bound_kind : optional F'F < αI (``"spectral"``) or trace(F'F) < α (``"trace"``).
+    decay : optional decay rate σ ≥ 0 (the (1,1) block gets +σP during the design).
+    progress : callable receiving dicts with ``iteration, gamma, lambda, phase``.
+
+    Default method only (``method="paper"`` refuses values other than these defaults):
+
+    warm_start : a previous DesignResult or Certificate (its gain is tried first).
+    seed, starts : the random screen's seed and how many certified starts are probed.
+    explore : False descends from a certifying warm start only (no screen, no continuation).
+    dynamics : DOF only: also run the dynamics-started design (see :func:`design`).
+
+    Examples
+    --------
+    >>> opts = DesignOptions(max_iter=20, starts=2)
+    >>> opts.with_(explore=False).explore
+    False
+    """
+
+    method: str = "default"
+    max_iter: int | None = None
+    gain_bound: float | None = None
+    gain_bound_kind: str = "spectral"
+    decay: float | None = None
+    progress: Callable[[dict], Any] | None = None
+    warm_start: Any = None
+    seed: int = 0
+    starts: int = 3
+    explore: bool = True
+    dynamics: bool = False
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise InputError(f"method must be 'default' or 'paper', got {self.method!r}", field="method")
+        if self.gain_bound is not None and not (math.isfinite(self.gain_bound) and self.gain_bound > 0):
+            raise InputError(f"gain_bound must be a finite number > 0, got {self.gain_bound}", field="gain_bound")
+        if self.gain_bound_kind not in GAIN_BOUND_KINDS:
+            raise InputError("gain_bound_kind must be 'spectral' (F'F < αI) or 'trace' (trace F'F < α), "
+                             f"got {self.gain_bound_kind!r}", field="gain_bound_kind")
+        if self.decay is not None and not (math.isfinite(self.decay) and self.decay >= 0):
+            raise InputError(f"decay must be a finite number >= 0, got {self.decay}", field="decay")
+        if self.progress is not None and not callable(self.progress):
+            raise InputError(f"progress must be a callable (or None), got {self.progress!r}", field="progress")
+        if self.method == "paper":
+            ignored = [k for k, dflt in DEFAULT_ONLY.items() if not _is_default(getattr(self, k), dflt)]
+            if ignored:
+                raise InputError(f"method='paper' (Algorithm 1 from F₀ = 0) does not use {', '.join(ignored)}; "
+                                 "drop them or use method='default'", field=ignored[0])
+
+    @classmethod
+    def fields(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def from_keywords(cls, options: "DesignOptions | None" = None, **kw) -> "DesignOptions":
+        """``options`` if given (then every keyword must be left at its default), else the options the
+        keywords name: :func:`design` accepts either form."""
+        if options is None:
+            return cls(**kw)
+        if not isinstance(options, DesignOptions):
+            raise InputError(f"options must be a DesignOptions, got {type(options).__name__}", field="options")
+        defaults = cls()
+        clash = [k for k, v in kw.items() if not _is_default(v, getattr(defaults, k))]
+        if clash:
+            raise InputError(f"{', '.join(clash)} given both as keyword and in options=; give each once", field=clash[0])
+        return options
+
+    def check_for(self, dof: bool) -> "DesignOptions":
+        """Refuse what a controller kind would ignore (``dynamics`` is for DOF designs only)."""
+        if self.dynamics and not dof:
+            raise InputError("dynamics (the dynamics-started design) is for controller='dof' only", field="dynamics")
+        return self
+
+    def with_(self, **changes) -> "DesignOptions":
+        """A copy with ``changes`` (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def budget(self, default: int) -> int:
+        """``max_iter``, or ``default`` when it is None."""
+        return default if self.max_iter is None else int(self.max_iter)
+
+
+def _is_default(value, default) -> bool:
+    return value is None if default is None else bool(value == default)
