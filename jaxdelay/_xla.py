@@ -1,36 +1,52 @@
 """XLA settings for the jaxdelay program (the CLI and its worker processes), not for the library.
 
-``--xla_cpu_multi_thread_eigen=false`` runs XLA's CPU operations without its intra-op Eigen
-parallelism. The batches here are many tiny matrices, where the pool's hand-offs cost more than
-they win: :func:`jaxdelay.delay_margin` on 4096 loops ran 9× faster without it (n = 2: 0.68 s →
-0.075 s; n = 4: 18.3 s → 2.0 s, a loaded 2-core machine).
+Two settings, each added only when the user has not set it (``JAXDELAY_XLA_MULTITHREAD=1`` skips
+both):
 
-It does **not** prevent a hang seen four times in long campaigns (jaxlib 0.10.2, 2 cores, three times with
-this flag set): batched LU factorisations (``jnp.linalg.solve`` inside ``delay_margin``) split
-their batch over the FFI thread pool (``jax::ParallelBatchMap``) from within pool threads
-(``xla::ffi::InvokeAsync`` on ``tf_XLAEigen`` workers); with as many such kernels as pool threads,
-every worker waits on sub-tasks nobody can run (every thread in ``futex_do_wait``). The same
-re-entrancy wedge is reported for XLA CPU's FFT thunks (PyAutoLabs/PyAutoFit#1530). Open.
+``--xla_cpu_multi_thread_eigen=false`` (in ``XLA_FLAGS``) runs XLA's CPU operations without its
+intra-op Eigen parallelism. The batches here are many tiny matrices, where the pool's hand-offs
+cost more than they win: :func:`jaxdelay.delay_margin` on 4096 loops ran 9× faster without it
+(n = 2: 0.68 s → 0.075 s; n = 4: 18.3 s → 2.0 s, a loaded 2-core machine).
+
+``PJRT_NPROC`` sizes the CPU client's thread pool (``tf_XLAEigen``; default: one thread per core)
+to at least :data:`POOL_THREADS`. This is the mitigation of a deadlock in jaxlib 0.10.2: a batched
+LAPACK kernel (LU, eig, QR, …, ``jax::ParallelBatchMap``) running on a pool thread splits its batch
+into tasks on the same pool and blocks until they finish. When as many such kernels run at once as
+the pool has threads (independent LAPACK calls of one computation run concurrently), every thread
+waits for tasks no thread is free to run (all threads in ``futex_do_wait``). On a 2-core machine it
+took two: seen in ``delay_margin`` (its two LU factorisations, now serialised by an optimisation
+barrier, ``batched/_margin.py``) and in the objective of :func:`jaxdelay.norm_design` (a complex LU
+beside a real eig). A reproducer, plant 370 of the soundness campaign
+(``python tools/soundness_campaign.py``'s chunk 14; a dynamics-started DOF design), hung within
+10 minutes with the default pool twice, and finished in 425 s with ``PJRT_NPROC=16``. A larger
+pool does not remove the race, it makes it need that many concurrent LAPACK calls, more than the
+computations here have. The same re-entrancy wedge is reported for XLA CPU's FFT thunks
+(PyAutoLabs/PyAutoFit#1530).
 
 The library leaves XLA alone (a user's process is theirs); users who call the batched functions
-from their own code can set the same flag in ``XLA_FLAGS`` before importing JAX (README). The
-program sets it only when the user has not set that flag themselves, and
-``JAXDELAY_XLA_MULTITHREAD=1`` keeps the pool.
+from their own code can set both before importing JAX (README, "Known issue").
 """
 from __future__ import annotations
 
 import os
 
 FLAG = "--xla_cpu_multi_thread_eigen=false"
+POOL_THREADS = 16
 
 
 def configure_program() -> bool:
-    """Add :data:`FLAG` to ``XLA_FLAGS`` (inherited by worker processes). Must run before JAX is
-    imported; returns whether the flag was added."""
+    """Add :data:`FLAG` to ``XLA_FLAGS`` and set ``PJRT_NPROC`` (inherited by worker processes).
+
+    Must run before JAX is imported; returns whether anything was changed.
+    """
     if os.environ.get("JAXDELAY_XLA_MULTITHREAD") == "1":
         return False
+    changed = False
+    if "PJRT_NPROC" not in os.environ and "NPROC" not in os.environ:
+        os.environ["PJRT_NPROC"] = str(max(POOL_THREADS, os.cpu_count() or 1))
+        changed = True
     flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_multi_thread_eigen" in flags:
-        return False
-    os.environ["XLA_FLAGS"] = (flags + " " + FLAG).strip()
-    return True
+    if "xla_cpu_multi_thread_eigen" not in flags:
+        os.environ["XLA_FLAGS"] = (flags + " " + FLAG).strip()
+        changed = True
+    return changed
