@@ -81,3 +81,23 @@ def test_fine_simulation_fallback_against_scipy_and_divergence():
     assert got == pytest.approx(ref, rel=1e-3)
     cl[0] = np.array([[[3.0]]])  # unstable: the measured gain explodes (e^{3T}), so the case would count as false
     assert S._fine_ratio(cl, vtx, 0.5, None, w0, 0) > 100
+
+
+def test_fine_simulation_step_follows_the_fastest_mode():
+    """Campaign cases 495 and 576 were flagged false: stiff designed loops (|λ| ≈ 5800 and 6800)
+    whose Heun simulation diverged at SIM_DT and at SIM_DT/10. The fallback's step now follows the
+    fastest mode (dt·|λ| ≤ 0.5): on ẋ = −6000 x + w, z = x it stays bounded, at most the loop's H∞
+    norm 1/6000 (closed form), where the fixed factor of 10 (dt·|λ| = 12) diverges."""
+    import math
+
+    from jaxdelay.bench import soundness as S
+
+    k = S.fine_factor(6000.0)
+    assert k == math.ceil(S.SIM_DT * 6000.0 / S.FINE_STEP_MODE) and S.fine_factor(1.0) == S.FINE
+    steps = 100
+    w0 = np.random.default_rng(1).normal(size=(steps, 1))
+    cl = [np.array([[[-6000.0]]]), np.zeros((1, 1, 1)), np.ones((1, 1, 1)), np.ones((1, 1, 1)), np.zeros((1, 1, 1))]
+    vtx = np.zeros(steps, int)
+    assert not math.isfinite(S._fine_ratio(cl, vtx, 0.1, None, w0, 0, S.FINE))
+    got = S._fine_ratio(cl, vtx, 0.1, None, w0, 0, k)
+    assert 0 < got <= (1 / 6000.0) * (1 + 1e-3)

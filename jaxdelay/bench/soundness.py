@@ -173,10 +173,20 @@ def _sim_fn(steps):
     return _JIT[("sim", steps)]
 
 
-FINE = 10  # the fallback simulation's step is SIM_DT / FINE
+FINE = 10  # the fallback simulation's step is SIM_DT / FINE at least
+FINE_STEP_MODE = 0.5  # … and small enough that dt·|λ| ≤ this for the loop's fastest mode
 
 
-def _fine_ratio(cl, vtx, h_max, rate, w0, seed) -> float:
+def fine_factor(fastest_mode: float) -> int:
+    """Substeps per SIM_DT of the fallback simulation: at least :data:`FINE`, and enough that
+    Heun's method is stable on the loop's fastest (stiff, real) mode, dt·|λ|max ≤ FINE_STEP_MODE
+    (its real stability interval is dt·λ ∈ (−2, 0)). A fixed factor of 10 left loops with
+    |λ| ≈ 6000 diverging at dt = 0.002 and flagged as false when they were only stiff."""
+    need = SIM_DT * fastest_mode / FINE_STEP_MODE if math.isfinite(fastest_mode) else FINE
+    return int(max(FINE, math.ceil(need)))
+
+
+def _fine_ratio(cl, vtx, h_max, rate, w0, seed, fine: int = FINE) -> float:
     """‖z‖/‖w‖ of one disturbance (the campaign's start w0, held over each coarse step) in a NumPy
     method-of-steps simulation at dt = SIM_DT/FINE: Heun's method, the delayed state by linear
     interpolation of the stored trajectory (zero initial history), the same switching and delay
@@ -185,11 +195,11 @@ def _fine_ratio(cl, vtx, h_max, rate, w0, seed) -> float:
     from ..batched import delay_profile
 
     A, Ah, B, C, D = (np.asarray(M, float) for M in cl)
-    dt = SIM_DT / FINE
-    steps = len(vtx) * FINE
+    dt = SIM_DT / fine
+    steps = len(vtx) * fine
     h = delay_profile("sawtooth", h_max, rate, steps + 1, dt, seed)
-    v = np.repeat(np.asarray(vtx), FINE)
-    w = np.repeat(np.asarray(w0, float)[:, : B.shape[2]], FINE, axis=0)
+    v = np.repeat(np.asarray(vtx), fine)
+    w = np.repeat(np.asarray(w0, float)[:, : B.shape[2]], fine, axis=0)
     X = np.zeros((steps + 1, A.shape[1]))
 
     def delayed(t_idx, x_now):
@@ -245,8 +255,9 @@ def check(system, cert, seed: int = 0) -> dict:
         # disturbance). Bounded there: the divergence was the integrator's, and the fine run's
         # ratio (a weaker lower bound: no power iteration) is what is checked; diverging there too
         # counts as false.
-        fine = _fine_ratio(cl, np.asarray(vtx), cert.h_max, rate, np.asarray(w0), seed) / cert.gamma
-        out["sim_note"] = (f"diverged at dt = {SIM_DT:g} (stiff loop); at dt = {SIM_DT / FINE:g} "
+        k = fine_factor(_fastest_mode(system, cert))
+        fine = _fine_ratio(cl, np.asarray(vtx), cert.h_max, rate, np.asarray(w0), seed, k) / cert.gamma
+        out["sim_note"] = (f"diverged at dt = {SIM_DT:g} (stiff loop); at dt = {SIM_DT / k:.3g} "
                            + ("also diverged" if not math.isfinite(fine) else f"bounded, ratio {fine:.4g} (one disturbance)"))
         out["sim_ratio"] = sim_ratio = fine
         out["inconclusive_at_dt"] = True
@@ -360,7 +371,7 @@ def line(t, kind) -> str:
     return (f"{kind}: tried {t['tried']}, certified {t['certified']}, false {t['false']}, "
             + (f"errors {t['errors']}, " if t.get("errors") else "") + "max norm/γ "
             f"{t['max_norm_ratio']:.4g}, max sim/γ {t['max_sim_ratio']:.4g}"
-            + (f" ({t['fine_dt']} simulated again at dt/{FINE}: stiff)" if t.get("fine_dt") else "") + f", {t['wall_s']:.1f} s")
+            + (f" ({t['fine_dt']} simulated again at a finer step: stiff)" if t.get("fine_dt") else "") + f", {t['wall_s']:.1f} s")
 
 
 def run(sizes, quick, count: int | None = None):
