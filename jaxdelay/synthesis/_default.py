@@ -13,13 +13,12 @@ SDPs well scaled when the gain grows large (Example 1). The weight τ of the ove
 from __future__ import annotations
 
 import math
-import time
-
 import numpy as np
 
 from ..lmi import _solvers
 from ..lmi.analysis import back_transform, balancing_transform, transform_system
 from ..types import SolveCount
+from ._options import DescentOptions
 from ._steps import LinearizedStep, get_step, strictly_feasible
 
 
@@ -52,74 +51,101 @@ def converged(history, window=WINDOW, rtol_window=RTOL_WINDOW, rtol_step=RTOL_ST
     return (win <= rtol_window and last <= rtol_step), win, last
 
 
-def descend(plant, F, vals, h_max, d, *, max_iter=60, tol=None, gamma_target=None, gain_bound=None,
-            gain_bound_kind="spectral", decay=None, progress=None, chain=("CLARABEL",), it0=0, label="descent", info=None):
+def descend(plant, F, vals, h_max, d, opts: DescentOptions = DescentOptions(), info=None):
     """Run the descent from a feasible point. ``vals``: P, Q, R, S, gamma2 (plant coordinates).
 
     Returns (F, vals, history, log, solves): the last accepted point, the γ of every accepted
-    iteration, and the :class:`~jaxdelay.types.SolveCount` of the step SDPs. Stops on :func:`converged` (``tol``, if given, replaces ``RTOL_WINDOW``), at
-    ``max_iter``, when γ ≤ ``gamma_target``, or after four rejected steps in a row. ``info``, a
-    dict if given, receives ``stop`` (``converged``, ``budget``, ``target``, ``rejected``),
-    ``window_change`` and ``last_step`` (relative decreases, see :func:`converged`). Progress
-    entries carry ``phase = label``.
+    iteration, and the :class:`~jaxdelay.types.SolveCount` of the step SDPs. Stops on :func:`converged`
+    (``opts.tol``, if given, replaces ``RTOL_WINDOW``), at ``opts.max_iter``, when γ ≤ ``opts.gamma_target``,
+    or after four rejected steps in a row. ``info``, a dict if given, receives ``stop`` (``converged``,
+    ``budget``, ``target``, ``rejected``), ``window_change`` and ``last_step`` (relative decreases, see
+    :func:`converged`). Progress entries carry ``phase = opts.label``.
     """
-    rate = d is not None
-    F = np.asarray(F, float)
-    cur = dict(vals, F=F)
-    g_prev = math.sqrt(max(cur["gamma2"], 0.0))
-    history, log = [], []
-    solves, rejects = SolveCount(), 0
-    tau_f = 1.0
-    T = balancing_transform(cur["P"])
-    kind = gain_bound_kind if gain_bound is not None else None
+    run = _Descent(plant, F, vals, h_max, d, opts)
     info = {} if info is None else info
     info.update(stop="budget", window_change=math.inf, last_step=math.inf)
-    rtol_window = RTOL_WINDOW if tol is None else tol
-    trace = [g_prev]
-    for k in range(max_iter):
-        if gamma_target is not None and g_prev <= gamma_target:
+    for k in range(opts.max_iter):
+        if run.reached_target():
             info["stop"] = "target"
             break
-        Pt = T.T @ cur["P"] @ T
+        stop = run.iterate(k, info)
+        if stop:
+            info["stop"] = stop
+            break
+    if run.reached_target():
+        info["stop"] = "target"
+    return run.F, run.cur, run.history, run.log, run.solves
+
+
+class _Descent:
+    """The state of one :func:`descend` run: the current point, its balancing T, the trust balance τ_f
+    of ΔP against ΔF, and the record (accepted γ's, log, SDP solves)."""
+
+    def __init__(self, plant, F, vals, h_max, d, opts: DescentOptions):
+        self.plant, self.h_max, self.d, self.opts = plant, h_max, d, opts
+        self.F = np.asarray(F, float)
+        self.cur = dict(vals, F=self.F)
+        self.g_prev = math.sqrt(max(self.cur["gamma2"], 0.0))
+        self.history, self.log, self.trace = [], [], [self.g_prev]
+        self.solves, self.rejects, self.tau_f = SolveCount(), 0, 1.0
+        self.T = balancing_transform(self.cur["P"])
+        self.rtol_window = RTOL_WINDOW if opts.tol is None else opts.tol
+
+    def reached_target(self) -> bool:
+        return self.opts.gamma_target is not None and self.g_prev <= self.opts.gamma_target
+
+    def iterate(self, k, info):
+        """One step: solve, check, accept or reject. Returns the stop reason, or None to go on."""
+        status, new, ok, tau = self.solve_step()
+        g_new = math.sqrt(max(new["gamma2"], 0.0)) if ok else math.inf
+        accepted = ok and g_new <= self.g_prev * (1 + 1e-9)
+        self.log.append({"iteration": self.opts.it0 + k + 1, "gamma": g_new if accepted else self.g_prev, "status": status,
+                         "accepted": accepted, "tau": tau, "gain_norm": float(np.linalg.norm(new["F"])) if ok else None})
+        if accepted:
+            return "converged" if self.accept(new, g_new, k, info) else None
+        return "rejected" if self.reject() else None
+
+    def balanced(self):
+        """(plant, P̃, S̃) in the balanced coordinates x = T x̃; T is renewed when P̃ is ill-conditioned."""
+        Pt = self.T.T @ self.cur["P"] @ self.T
         if _cond(Pt) > 30.0:
-            T = balancing_transform(cur["P"])
-            Pt = T.T @ cur["P"] @ T
-        St = T.T @ cur["S"] @ T
-        pl = transform_system(plant, T)
-        step = get_step(LinearizedStep, pl, rate, kind, decay)
-        tau = tau_f * max(np.linalg.norm(F), 1.0) / max(np.linalg.norm(Pt), 1e-12)
-        step.set(F, Pt, St, h_max, d, tau, gamma2_cap=cur["gamma2"] * (1 + 1e-9) + 1e-300,
-                 alpha=None if gain_bound is None else float(gain_bound))
-        status, attempts = _solvers.solve(step.problem, chain)  # solver warnings are silenced there
-        solves.add(attempts)
+            self.T = balancing_transform(self.cur["P"])
+            Pt = self.T.T @ self.cur["P"] @ self.T
+        St = self.T.T @ self.cur["S"] @ self.T
+        return transform_system(self.plant, self.T), Pt, St
+
+    def solve_step(self):
+        """The linearised step SDP at the current point. Returns (status, new point in plant
+        coordinates, whether it solved and passed the float check of the true LMI, τ)."""
+        o = self.opts
+        pl, Pt, St = self.balanced()
+        step = get_step(LinearizedStep, pl, self.d is not None, o.bound_kind, o.decay)
+        tau = self.tau_f * max(np.linalg.norm(self.F), 1.0) / max(np.linalg.norm(Pt), 1e-12)
+        step.set(self.F, Pt, St, self.h_max, self.d, tau, gamma2_cap=self.cur["gamma2"] * (1 + 1e-9) + 1e-300,
+                 alpha=None if o.gain_bound is None else float(o.gain_bound))
+        status, attempts = _solvers.solve(step.problem, o.chain)  # solver warnings are silenced there
+        self.solves.add(attempts)
         new = step.values()
         ok = new["F"] is not None and new["gamma2"] is not None and status not in _solvers.INFEASIBLE
         if ok:
-            new = back_transform(new, T)
-            ok = strictly_feasible(pl, dict(step.values()), h_max, d, decay=decay)
-        g_new = math.sqrt(max(new["gamma2"], 0.0)) if ok else math.inf
-        accepted = ok and g_new <= g_prev * (1 + 1e-9)
-        entry = {"iteration": it0 + k + 1, "gamma": g_new if accepted else g_prev, "status": status, "accepted": accepted,
-                 "tau": tau, "gain_norm": float(np.linalg.norm(new["F"])) if ok else None}
-        log.append(entry)
-        if accepted:
-            F, cur, rejects = new["F"], new, 0
-            history.append(g_new)
-            g_prev = g_new
-            trace.append(g_new)
-            done, info["window_change"], info["last_step"] = converged(trace, rtol_window=rtol_window)
-            if progress:
-                progress({"iteration": it0 + k + 1, "gamma": g_new, "lambda": None, "phase": label})
-            if done:
-                info["stop"] = "converged"
-                break
-        else:
-            rejects += 1
-            tau_f *= 10.0 if rejects % 2 else 0.01  # try the other balance of ΔP against ΔF
-            T = balancing_transform(cur["P"])
-            if rejects >= 4:
-                info["stop"] = "rejected"
-                break
-    if gamma_target is not None and g_prev <= gamma_target:
-        info["stop"] = "target"
-    return F, cur, history, log, solves
+            new = back_transform(new, self.T)
+            ok = strictly_feasible(pl, dict(step.values()), self.h_max, self.d, decay=o.decay)
+        return status, new, ok, tau
+
+    def accept(self, new, g_new, k, info) -> bool:
+        """Move to the accepted point ``new``; True when :func:`converged`."""
+        self.F, self.cur, self.rejects = new["F"], new, 0
+        self.history.append(g_new)
+        self.g_prev = g_new
+        self.trace.append(g_new)
+        done, info["window_change"], info["last_step"] = converged(self.trace, rtol_window=self.rtol_window)
+        if self.opts.progress:
+            self.opts.progress({"iteration": self.opts.it0 + k + 1, "gamma": g_new, "lambda": None, "phase": self.opts.label})
+        return done
+
+    def reject(self) -> bool:
+        """Try the other balance of ΔP against ΔF and re-balance; True after four rejections in a row."""
+        self.rejects += 1
+        self.tau_f *= 10.0 if self.rejects % 2 else 0.01
+        self.T = balancing_transform(self.cur["P"])
+        return self.rejects >= 4

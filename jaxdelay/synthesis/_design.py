@@ -20,7 +20,7 @@ from .._search import largest_h
 from ..lmi.analysis import certify_values, check_rate, resolve_condition, solve_fixed_gain
 from ..types import ControllerKind, SolveCount
 from ..verification import verify
-from ._options import DesignOptions
+from ._options import DescentOptions, DesignOptions
 from ._default import RTOL_STEP, RTOL_WINDOW, WINDOW, descend
 from ._result import DesignResult
 from ._start import search_start
@@ -308,16 +308,15 @@ def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, cond,
     ``window_change``, ``last_step``, ``text``).
     """
     budget = max(int(max_iter), 1)
-    kw = dict(gamma_target=gamma, gain_bound=opts.gain_bound, gain_bound_kind=opts.gain_bound_kind, decay=opts.decay,
-              progress=opts.progress)
+    steps = DescentOptions.of(opts, gamma_target=gamma)
     out = {"cert": None, "history": [], "iterations": 0, "solves": count, "log": [], "origin": None, "notes": []}
     if not starts:
         out["convergence"] = None
         return out
-    best = _probe_starts(plant, starts, h_max, d, budget, kw, out)
+    best = _probe_starts(plant, starts, h_max, d, budget, steps, out)
     out["origin"] = best["origin"]
     cert, hist, info, g_an = _continue_and_polish(system, plant, dof, best, len(starts), h_max, d, gamma, cond, budget,
-                                                  kw, out)
+                                                  steps, out)
     cbest = min([x for x in (cert, best["c0"]) if x is not None], key=lambda x: x.gamma)
     out["cert"] = cbest
     out["history"] = hist + ([cbest.gamma] if cbest.gamma < hist[-1] else [])
@@ -332,9 +331,9 @@ def _tally(out: dict, lg, ns, idx) -> None:
     out["log"] += [dict(e, start=idx) for e in lg]
 
 
-def _probe_starts(plant, starts, h_max, d, budget, kw, out) -> dict:
+def _probe_starts(plant, starts, h_max, d, budget, steps, out) -> dict:
     """A few descent iterations from each start (all the budget when there is one); the best probe."""
-    n, progress = len(starts), kw["progress"]
+    n, progress = len(starts), steps.progress
     probes = []
     for idx, (c0, origin) in enumerate(starts):
         label = f"start {idx + 1}/{n}" + ("" if n == 1 else f": {origin}")
@@ -343,8 +342,8 @@ def _probe_starts(plant, starts, h_max, d, budget, kw, out) -> dict:
                       "phase": f"restart from {label} (γ of this start)"})
         its = budget - out["iterations"] if n == 1 else min(PROBE_ITER, max(budget - out["iterations"], 1))
         info = {}
-        F, vals, hist, lg, ns = descend(plant, c0.gain(), c0.point.values(), h_max, d, max_iter=its, it0=out["iterations"],
-                                        label=label, info=info, **kw)
+        F, vals, hist, lg, ns = descend(plant, c0.gain(), c0.point.values(), h_max, d,
+                                        steps.with_(max_iter=its, it0=out["iterations"], label=label), info)
         _tally(out, lg, ns, idx)
         probes.append({"idx": idx, "c0": c0, "origin": origin, "F": F, "vals": vals, "hist": [c0.gamma] + hist, "info": info})
         if info["stop"] == "target":
@@ -352,21 +351,22 @@ def _probe_starts(plant, starts, h_max, d, budget, kw, out) -> dict:
     return min(probes, key=lambda p: p["hist"][-1])
 
 
-def _continue_and_polish(system, plant, dof, best, n, h_max, d, gamma, cond, budget, kw, out):
+def _continue_and_polish(system, plant, dof, best, n, h_max, d, gamma, cond, budget, steps, out):
     """Continue the best probe to the budget and polish its end point (see :func:`_descend_starts`).
     Returns (certificate of the last polish or None, γ history, the descent's stop info, γ of the analysis)."""
-    progress = kw["progress"]
+    progress = steps.progress
     F, vals, hist, info = best["F"], best["vals"], best["hist"], best["info"]
     label = f"descent from start {best['idx'] + 1}/{n}"
     for rnd in range(POLISH_ROUNDS + 1):
         if info["stop"] == "budget" and out["iterations"] < budget and (n > 1 or rnd):
             if progress and (n > 1 and rnd == 0):
                 progress({"iteration": out["iterations"], "gamma": hist[-1], "lambda": None, "phase": f"continue {label}"})
-            F, vals, h2, lg, ns = descend(plant, F, vals, h_max, d, max_iter=budget - out["iterations"],
-                                          it0=out["iterations"], label=label, info=info, **kw)
+            F, vals, h2, lg, ns = descend(plant, F, vals, h_max, d,
+                                          steps.with_(max_iter=budget - out["iterations"], it0=out["iterations"], label=label),
+                                          info)
             _tally(out, lg, ns, best["idx"])
             hist = hist + h2
-        cert, g_an = _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, kw["decay"], out["solves"])
+        cert, g_an = _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, steps.decay, out["solves"])
         if cert is None or cert.gamma >= hist[-1] * (1 - 10 * RTOL_WINDOW) or info["stop"] == "target" \
                 or out["iterations"] >= budget or rnd == POLISH_ROUNDS:
             break
@@ -428,9 +428,8 @@ def _walk_up(system, plant, dof, c, h, h_max, d, cond, opts: DesignOptions, coun
     halved towards 1 on failure) until h_max. Returns (last certificate, its h, descent iterations)."""
     iters, factor, progress = 0, 1.5, opts.progress
     while h < h_max:
-        Fc, vals, hs, lg, ns = descend(plant, c.gain(), c.point.values(), h, d, max_iter=8, gain_bound=opts.gain_bound,
-                                       gain_bound_kind=opts.gain_bound_kind, decay=opts.decay, progress=progress,
-                                       it0=iters)
+        Fc, vals, hs, lg, ns = descend(plant, c.gain(), c.point.values(), h, d,
+                                       DescentOptions.of(opts, max_iter=8, it0=iters))
         iters += len(lg)
         count += ns
         hn = min(h_max, h * factor)

@@ -111,3 +111,43 @@ class DesignOptions:
 
 def _is_default(value, default) -> bool:
     return value is None if default is None else bool(value == default)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DescentOptions:
+    """The step options of one run of :func:`jaxdelay.synthesis._default.descend`.
+
+    Attributes
+    ----------
+    max_iter : steps at most.
+    tol : replaces ``RTOL_WINDOW`` in the convergence test (:func:`._default.converged`) when given.
+    gamma_target : stop once γ ≤ this.
+    gain_bound, gain_bound_kind, decay, progress : as in :class:`DesignOptions`.
+    chain : the solver chain of the step SDPs.
+    it0, label : the iteration number the log and progress entries count from, and their ``phase``.
+    """
+
+    max_iter: int = 60
+    tol: float | None = None
+    gamma_target: float | None = None
+    gain_bound: float | None = None
+    gain_bound_kind: str = "spectral"
+    decay: float | None = None
+    progress: Callable[[dict], Any] | None = None
+    chain: tuple = ("CLARABEL",)
+    it0: int = 0
+    label: str = "descent"
+
+    @classmethod
+    def of(cls, design: DesignOptions, **changes) -> "DescentOptions":
+        """The descent options a design's ``design`` options imply (gain bound, decay, progress), with ``changes``."""
+        return cls(gain_bound=design.gain_bound, gain_bound_kind=design.gain_bound_kind, decay=design.decay,
+                   progress=design.progress, **changes)
+
+    def with_(self, **changes) -> "DescentOptions":
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def bound_kind(self) -> str | None:
+        """The gain bound's kind, None when there is no gain bound (the step's cache key)."""
+        return self.gain_bound_kind if self.gain_bound is not None else None
