@@ -140,9 +140,9 @@ def test_paper_algorithm1_small_case(ex2):
 def test_paper_step_k1_uses_F0_zero_lambda0():
     """Step 2 at k = 1 is Σ(F₀ = 0, λ₀ = 10⁴): with the huge shift it is feasible even for an unstable
     open loop, and Step 3 then returns λ₁ far below λ₀."""
-    from jaxdelay.synthesis._paper import LAMBDA0, algorithm1
+    from jaxdelay.synthesis._paper import LAMBDA0, Algorithm1Options, algorithm1
     s = load_system("paper:3")  # open loop not asymptotically stable
-    cert, log, k, reason = algorithm1(s, s, False, 0.5, None, 3.0, k_max=1)
+    cert, log, k, reason = algorithm1(s, s, False, 0.5, None, 3.0, Algorithm1Options(k_max=1))
     assert log[0]["k"] == 1 and log[0]["step2"] == "optimal"
     assert log[0]["lambda"] < LAMBDA0 / 2
 

@@ -160,9 +160,7 @@ def _run(system, h_max, d, controller: ControllerKind, nc, gamma, condition, opt
                                       options=opts, notes=notes)
     if opts.method == "paper":
         from ._paper import design_paper
-        r = design_paper(system, h_max, d, controller=controller, nc=nc, gamma=gamma, max_iter=opts.max_iter,
-                         gain_bound=opts.gain_bound, gain_bound_kind=opts.gain_bound_kind, decay=opts.decay,
-                         progress=opts.progress)
+        r = design_paper(system, h_max, d, controller=controller, nc=nc, gamma=gamma, options=opts)
         r.notes = notes + r.notes
         return r
     t0 = time.perf_counter()
