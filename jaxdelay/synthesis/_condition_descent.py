@@ -110,7 +110,7 @@ def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=
     ``options.max_iter`` steps, default 12).
     """
     from ..lmi.analysis import resolve_condition
-    from ._design import _warm_gain, design
+    from ._design import _warm_gain
 
     t0 = time.perf_counter()
     opts = DesignOptions() if options is None else options
@@ -118,24 +118,16 @@ def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=
     cond, d, more = resolve_condition(condition, dof, d)
     notes = list(notes) + more
     plant = augment(system, int(nc)) if dof else system
-    cands, solves, log = [], SolveCount(), []
+    solves, log = SolveCount(), []
     wF = _warm_gain(opts.warm_start, dof, nc)
-    if wF is not None:
-        c = _certify(system, plant, wF, dof, h_max, d, cond, solves)
-        if c is not None:
-            cands.append((c, "warm start"))
+    c = None if wF is None else _certify(system, plant, wF, dof, h_max, d, cond, solves)
+    cands = [] if c is None else [(c, "warm start")]
     if opts.explore or not cands:
-        base = design(system, h_max, d, controller=controller, nc=nc, gamma=None, options=opts)
-        solves += base.solves
-        log += base.log
-        if "dynamics_started_gamma" in base.extra:  # design(..., dynamics=True) reached the paper-condition start
-            g = base.extra["dynamics_started_gamma"]
-            notes.append("paper-condition start with the dynamics-started DOF design: "
-                         + (f"γ {g:.6g} under {base.condition}" if g is not None else "no certified dynamic controller"))
-        if base.certificate is not None:
-            c = _certify(system, plant, base.certificate.gain(), dof, h_max, d, cond, solves)
-            if c is not None:
-                cands.append((c, f"{base.condition} design (γ {base.certificate.gamma:.6g} under it)"))
+        c, base_log, base_notes = _paper_condition_start(system, plant, h_max, d, cond, dict(controller=controller, nc=nc),
+                                                         opts, solves)
+        log += base_log
+        notes += base_notes
+        cands += [] if c is None else [c]
     if not cands:
         return DesignResult(False, None, h_max, d, None, 0, [], "infeasible_start", time.perf_counter() - t0, None,
                             [f"no starting gain could be certified under {cond.name} at this h_max"], "default", cond.name,
@@ -149,3 +141,25 @@ def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=
     return DesignResult(ok, best.gamma, h_max, d, best, len(lg), hist, "certified" if ok else "not_certified",
                         time.perf_counter() - t0, best.controller, reasons, "default", cond.name, solves, log + lg, None,
                         notes, {"chosen": origin, "certified_starts": len(cands)})
+
+
+def _paper_condition_start(system, plant, h_max, d, cond, problem: dict, opts: DesignOptions, solves: SolveCount):
+    """The paper-condition design (``problem``: controller, nc; run with ``opts``) and its gain certified
+    under ``cond``. Returns ((certificate, origin) or None, the design's log, notes); every SDP is added
+    to ``solves``."""
+    from ._design import design
+
+    dof = problem["controller"] == "dof"
+    base = design(system, h_max, d, gamma=None, options=opts, **problem)
+    solves += base.solves
+    notes = []
+    if "dynamics_started_gamma" in base.extra:  # design(..., dynamics=True) reached the paper-condition start
+        g = base.extra["dynamics_started_gamma"]
+        notes.append("paper-condition start with the dynamics-started DOF design: "
+                     + (f"γ {g:.6g} under {base.condition}" if g is not None else "no certified dynamic controller"))
+    if base.certificate is None:
+        return None, base.log, notes
+    c = _certify(system, plant, base.certificate.gain(), dof, h_max, d, cond, solves)
+    if c is None:
+        return None, base.log, notes
+    return (c, f"{base.condition} design (γ {base.certificate.gamma:.6g} under it)"), base.log, notes

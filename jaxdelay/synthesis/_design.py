@@ -599,38 +599,48 @@ def design_max_h(system: System, gamma: float, d: float | None = None, *, h_star
     t0 = time.perf_counter()
     problem = {k: kw.pop(k) for k in ("controller", "nc", "condition") if k in kw}
     opts = DesignOptions.from_keywords(kw.pop("options", None), **kw)
-    warm = opts.warm_start
-    best = None
-    hist = []
-    iters, count = 0, SolveCount()
+    run = _DesignsAlongH(system, gamma, d, problem, opts, progress)
+    h = h_start or (getattr(getattr(opts.warm_start, "certificate", opts.warm_start), "h_max", None) or 0.5)
+    hi = largest_h(run, h, grow=1.5, shrink=2.0, h_min=1e-3, h_cap=h_cap, rtol=rtol).hi
+    return run.result(hi, time.perf_counter() - t0)
 
-    def run(h):
-        nonlocal best, iters, warm, count
-        wc = getattr(warm, "certificate", warm)
-        settled = wc is not None and getattr(wc, "gamma", math.inf) <= gamma * (1 + 1e-9)
-        o = opts.with_(warm_start=warm, explore=not settled) if opts.method == "default" else opts
-        r = design(system, h, d, gamma=gamma, options=o, **problem)
-        iters += r.iterations
-        count += r.solves
-        hist.append({"h_max": h, "certified": r.certified, "gamma": r.gamma, "iterations": r.iterations})
-        if progress:
-            progress({"iteration": iters, "gamma": r.gamma, "lambda": None, "phase": f"h_max={h:.5g} {'ok' if r.certified else 'no'}"})
-        if r.certified and (best is None or h > best.h_max):
-            best = r
-            warm = r
+
+class _DesignsAlongH:
+    """The designs of :func:`design_max_h`: called with h_max, designs there (warm-started from the
+    largest certified design so far; no exploration once that one reaches γ) and says whether it
+    certified; keeps the best (largest certified h_max), the record and the summed iterations and solves."""
+
+    def __init__(self, system, gamma, d, problem: dict, opts: DesignOptions, progress):
+        self.system, self.gamma, self.d, self.problem, self.opts, self.progress = system, gamma, d, problem, opts, progress
+        self.warm, self.best, self.hist, self.iters, self.count = opts.warm_start, None, [], 0, SolveCount()
+
+    def __call__(self, h) -> bool:
+        wc = getattr(self.warm, "certificate", self.warm)
+        settled = wc is not None and getattr(wc, "gamma", math.inf) <= self.gamma * (1 + 1e-9)
+        o = self.opts.with_(warm_start=self.warm, explore=not settled) if self.opts.method == "default" else self.opts
+        r = design(self.system, h, self.d, gamma=self.gamma, options=o, **self.problem)
+        self.iters += r.iterations
+        self.count += r.solves
+        self.hist.append({"h_max": h, "certified": r.certified, "gamma": r.gamma, "iterations": r.iterations})
+        if self.progress:
+            self.progress({"iteration": self.iters, "gamma": r.gamma, "lambda": None,
+                           "phase": f"h_max={h:.5g} {'ok' if r.certified else 'no'}"})
+        if r.certified and (self.best is None or h > self.best.h_max):
+            self.best = r
+            self.warm = r
         return r.certified
 
-    h = h_start or (getattr(getattr(warm, "certificate", warm), "h_max", None) or 0.5)
-    hi = largest_h(run, h, grow=1.5, shrink=2.0, h_min=1e-3, h_cap=h_cap, rtol=rtol).hi
-    wall = time.perf_counter() - t0
-    if best is None:
-        return DesignResult(False, None, None, d, None, iters, [], "not_certified", wall, None,
-                            [f"no h_max >= 1e-3 found with certified γ <= {gamma:g}"], opts.method,
-                            solves=count, extra={"h_history": hist})
-    best.iterations, best.solves, best.wall_time = iters, count, wall
-    best.extra["h_history"] = hist
-    best.extra["h_upper_tried"] = hi
-    return best
+    def result(self, hi, wall) -> DesignResult:
+        """The best design, carrying the search's totals and record (``hi``: the upper end tried)."""
+        best = self.best
+        if best is None:
+            return DesignResult(False, None, None, self.d, None, self.iters, [], "not_certified", wall, None,
+                                [f"no h_max >= 1e-3 found with certified γ <= {self.gamma:g}"], self.opts.method,
+                                solves=self.count, extra={"h_history": self.hist})
+        best.iterations, best.solves, best.wall_time = self.iters, self.count, wall
+        best.extra["h_history"] = self.hist
+        best.extra["h_upper_tried"] = hi
+        return best
 
 
 def _same_plant(cert) -> dict:
