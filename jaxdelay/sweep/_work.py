@@ -80,54 +80,64 @@ def design_column(system, controller: str, nc, h_max: float, d, gammas, warm_sta
     t0 = time.perf_counter()
     try:
         _prepare()
-        from ..synthesis import design
-
         kw = dict(options)
         if controller == "dof":
             kw["nc"] = nc
-        solves_extra = 0
-        start = None
         # The neighbour's controller, analysed here (one SDP), is the warm start; it is also a
         # candidate answer: keep whichever certifies the smaller γ.
-        if warm_start is not None and getattr(warm_start, "controller", None) is not None:
-            from ..lmi.analysis import analyze
-            a = analyze(system, warm_start.controller, float(h_max), d, condition=kw.get("condition"))
-            solves_extra = len(a.attempts)
-            if a.certified:
-                start = a.certificate
-        r = None
-        if start is not None and kw.get("method", "default") == "default":
-            # descend from the neighbour's certified controller only: the random start search is
-            # what a warm start along h_max makes redundant, and it dominates the design time
-            r = design(system, float(h_max), d, controller=controller, warm_start=warm_start, **{**kw, "explore": False})
-            if not getattr(r, "certified", False):
-                r = None
-        if r is None:
-            r = design(system, float(h_max), d, controller=controller, warm_start=warm_start, **kw)
-        cert = r.certificate if r.certified else None
-        source = "design"
-        if start is not None and (cert is None or start.gamma < cert.gamma):
-            cert, source = start, f"the controller designed at h_max = {warm_start.h_max:g}"
-        gs = float(cert.gamma) if cert is not None else None
-        why = (f"the smallest γ certified here (by {source}) is {gs:.6g}" if gs is not None
-               else "the design found no certified controller: " + "; ".join(getattr(r, "reasons", []) or [str(r.status)]))
-        statuses = _statuses(system, cert, gammas, gs if gs is not None else math.inf, why)
-        F = None
-        if cert is not None:
-            F = cert.gain()
-        iters = getattr(r, "iterations", None)
-        # the column's "sdp_solves" counts solver calls, as a fixed-gain column's does (a result
-        # without a SolveCount, e.g. another design function's: two per iteration)
-        count = getattr(r, "solves", None)
-        solves = (count.calls if count is not None else 2 * int(iters or 0) or 1) + solves_extra
-        return {"gamma_star": gs, "certificate": None if cert is None else cert.to_dict(), "statuses": statuses,
-                "sdp": 1, "sdp_solves": int(solves), "iterations": None if iters is None else int(iters),
-                "wall_time": time.perf_counter() - t0, "worker": _worker_id(), "F": F,
-                "warm": cert if cert is not None else warm_start,
-                "message": "" if cert is not None else "; ".join(getattr(r, "reasons", []) or [])}
+        start, solves_extra = _neighbour_start(system, warm_start, h_max, d, kw.get("condition"))
+        r = _design_here(system, controller, h_max, d, warm_start, kw, start)
+        return _design_row(system, r, start, warm_start, gammas, solves_extra, t0)
     except Exception as e:  # noqa: BLE001
         return {"error": f"{e.__class__.__name__}: {e}", "traceback": traceback.format_exc(),
                 "wall_time": time.perf_counter() - t0, "worker": _worker_id(), "warm": warm_start}
+
+
+def _neighbour_start(system, warm_start, h_max, d, condition):
+    """The neighbour's controller analysed at (h_max, d): (its certificate or None, solver calls)."""
+    if warm_start is None or getattr(warm_start, "controller", None) is None:
+        return None, 0
+    from ..lmi.analysis import analyze
+    a = analyze(system, warm_start.controller, float(h_max), d, condition=condition)
+    return (a.certificate if a.certified else None), len(a.attempts)
+
+
+def _design_here(system, controller, h_max, d, warm_start, kw: dict, start):
+    """The column's design: from the neighbour's certified controller ``start`` only when there is one
+    (default method), else, or when that does not certify, the full design."""
+    from ..synthesis import design
+
+    if start is not None and kw.get("method", "default") == "default":
+        # descend from the neighbour's certified controller only: the random start search is
+        # what a warm start along h_max makes redundant, and it dominates the design time
+        r = design(system, float(h_max), d, controller=controller, warm_start=warm_start, **{**kw, "explore": False})
+        if getattr(r, "certified", False):
+            return r
+    return design(system, float(h_max), d, controller=controller, warm_start=warm_start, **kw)
+
+
+def _design_row(system, r, start, warm_start, gammas, solves_extra: int, t0) -> dict:
+    """The column's result from the design ``r`` or the neighbour's certificate ``start``, whichever
+    certifies the smaller γ (``solves_extra``: the solver calls of the neighbour's analysis)."""
+    cert = r.certificate if r.certified else None
+    source = "design"
+    if start is not None and (cert is None or start.gamma < cert.gamma):
+        cert, source = start, f"the controller designed at h_max = {warm_start.h_max:g}"
+    gs = float(cert.gamma) if cert is not None else None
+    why = (f"the smallest γ certified here (by {source}) is {gs:.6g}" if gs is not None
+           else "the design found no certified controller: " + "; ".join(getattr(r, "reasons", []) or [str(r.status)]))
+    statuses = _statuses(system, cert, gammas, gs if gs is not None else math.inf, why)
+    F = None if cert is None else cert.gain()
+    iters = getattr(r, "iterations", None)
+    # the column's "sdp_solves" counts solver calls, as a fixed-gain column's does (a result
+    # without a SolveCount, e.g. another design function's: two per iteration)
+    count = getattr(r, "solves", None)
+    solves = (count.calls if count is not None else 2 * int(iters or 0) or 1) + solves_extra
+    return {"gamma_star": gs, "certificate": None if cert is None else cert.to_dict(), "statuses": statuses,
+            "sdp": 1, "sdp_solves": int(solves), "iterations": None if iters is None else int(iters),
+            "wall_time": time.perf_counter() - t0, "worker": _worker_id(), "F": F,
+            "warm": cert if cert is not None else warm_start,
+            "message": "" if cert is not None else "; ".join(getattr(r, "reasons", []) or [])}
 
 
 def warm_up() -> None:
