@@ -125,16 +125,35 @@ def _run(spec, store, out, workers, scheduler, progress, plot, t0, make_executor
 
 
 def _run_with(spec, store, out, progress, plot, t0, ex, done, resumed):
-    D, H, G = spec.shape
+    """Steps 1–5 of a run on the executor ``ex`` (``done``: the points already stored)."""
     if ex is not None:
         ex.warm_up()
-    # 1. screen (stored, so a resume does not redo it)
+    scr = _stored_screen(spec, store)                                          # 1. screen
+    screened_now, open_cols = _decide_by_screen(spec, store, scr, done)        # 2. what it decides
+    if not open_cols:
+        ex = None
+    sdp_run = _run_columns(spec, store, ex, open_cols, scr, progress, resumed + len(screened_now))  # 3. columns
+    # 4. monotone by construction: certificates offered to the neighbours until nothing improves
+    from ._monotone import make_monotone
+    mono = make_monotone(spec, store, ex)
+    files = _export(store, out, plot)                                          # 5. export
+    return _summary(spec, store, out, resumed, sdp_run, time.perf_counter() - t0, ex, files, mono)
+
+
+def _stored_screen(spec, store) -> dict:
+    """The screen of every column, stored (so a resume does not redo it)."""
+    D, H, _ = spec.shape
     scr = store.screen_rows()
     if len(scr) < D * H:
         scr = _screen(spec)
         store.write_screen([{"i_d": a, "i_h": b, **v} for (a, b), v in scr.items()])
+    return scr
 
-    # 2. points the screen decides, written at once; the rest are open columns
+
+def _decide_by_screen(spec, store, scr, done):
+    """The points the screen decides, written at once, and the rest: (points written, open columns
+    {(i_d, i_h): [i_g, ...]})."""
+    G = spec.shape[2]
     screened_now, open_cols = [], {}
     for i_d, d in enumerate(spec.d):
         for i_h, h in enumerate(spec.h_max):
@@ -143,17 +162,7 @@ def _run_with(spec, store, out, progress, plot, t0, ex, done, resumed):
             missing = [i_g for i_g in range(G) if (i_d, i_h, i_g) not in done]
             if not missing:
                 continue
-            pts, rest = [], []
-            for i_g in missing:
-                g = spec.gamma[i_g]
-                if not s["stable"]:
-                    pts.append(_point(spec, i_d, i_h, i_g, "infeasible", None, lb, "screen", s["message"]))
-                elif lb > 0 and g < lb * (1 - GAMMA_RTOL):
-                    pts.append(_point(spec, i_d, i_h, i_g, "infeasible", None, lb, "screen",
-                                      f"{s['message']} > γ = {g:.6g}" if spec.fixed_gain
-                                      else f"γ = {g:.6g} is below {lb:.6g}: {s['message']}"))
-                else:
-                    rest.append(i_g)
+            pts, rest = _screened_points(spec, i_d, i_h, missing, s, lb)
             col = None
             if not rest:
                 col = {"i_d": i_d, "i_h": i_h, "h_max": h, "d": d, "gamma_star": None, "lower_bound": lb,
@@ -163,34 +172,46 @@ def _run_with(spec, store, out, progress, plot, t0, ex, done, resumed):
                 screened_now += pts
             if rest:
                 open_cols[(i_d, i_h)] = rest
+    return screened_now, open_cols
 
-    # 3. chains of columns
-    if not open_cols:
-        ex = None
-    slots = ex.slots if ex else 1
-    chains, deferred = _chains(spec, open_cols, slots, store, scr)
 
+def _screened_points(spec, i_d, i_h, missing, s, lb):
+    """(infeasible points the screen row ``s`` proves among ``missing``, the γ indices left open)."""
+    pts, rest = [], []
+    for i_g in missing:
+        g = spec.gamma[i_g]
+        if not s["stable"]:
+            pts.append(_point(spec, i_d, i_h, i_g, "infeasible", None, lb, "screen", s["message"]))
+        elif lb > 0 and g < lb * (1 - GAMMA_RTOL):
+            pts.append(_point(spec, i_d, i_h, i_g, "infeasible", None, lb, "screen",
+                              f"{s['message']} > γ = {g:.6g}" if spec.fixed_gain
+                              else f"γ = {g:.6g} is below {lb:.6g}: {s['message']}"))
+        else:
+            rest.append(i_g)
+    return pts, rest
+
+
+def _run_columns(spec, store, ex, open_cols, scr, progress, initial) -> int:
+    """The open columns in chains on ``ex`` (None: nothing to run), with a progress bar starting at
+    ``initial`` points. Returns how many columns were decided."""
+    chains, deferred = _chains(spec, open_cols, ex.slots if ex else 1, store, scr)
     from tqdm import tqdm
-    bar = tqdm(total=spec.n_points, initial=resumed + len(screened_now), unit="pt", desc=spec.name, file=sys.stderr,
+    bar = tqdm(total=spec.n_points, initial=initial, unit="pt", desc=spec.name, file=sys.stderr,
                disable=not progress, dynamic_ncols=True, smoothing=0.05, leave=True)
-    sdp_run = 0
     try:
-        if ex is not None:
-            sdp_run = _drive(spec, store, ex, chains, deferred, open_cols, scr, bar)
+        return _drive(spec, store, ex, chains, deferred, open_cols, scr, bar) if ex is not None else 0
     finally:
         bar.close()
 
-    # 4. monotone by construction: certificates offered to the neighbours until nothing improves
-    from ._monotone import make_monotone
-    mono = make_monotone(spec, store, ex)
 
-    # 5. export
+def _export(store, out, plot) -> list:
+    """points.csv and, with ``plot``, the figures: the files written."""
     files = [str(store.export_csv())]
     if plot:
         from ._result import load_result
         from ..plots import save_figures
         files += [str(p) for p in save_figures(load_result(out), out)]
-    return _summary(spec, store, out, resumed, sdp_run, time.perf_counter() - t0, ex, files, mono)
+    return files
 
 
 def _screen(spec: SweepSpec) -> dict:
