@@ -334,47 +334,19 @@ def _run_chain(i_d, run, warm):
 
 
 def _drive(spec, store, ex, chains, deferred, open_cols, scr, bar) -> int:
-    from ._work import design_column, fixed_gain_column
-
-    in_flight = {}
-    busy = set()
-    last_warm = {}
+    """Run the chains of columns on ``ex`` (as many in flight as it has slots, one per chain), writing
+    each finished column at once; a finished chain head releases its deferred runs. Returns how many
+    columns were decided (not errors)."""
+    feed = _Feed(spec, ex, chains, open_cols)
     solved = 0
-
-    def submit(ci):
-        (i_d, i_h), warm = chains[ci].popleft()
-        if warm == "chain":
-            warm = last_warm.get(ci)
-        gam = [(i_g, spec.gamma[i_g]) for i_g in open_cols[(i_d, i_h)]]
-        h, d = spec.h_max[i_h], spec.d[i_d]
-        if spec.fixed_gain:
-            f = ex.submit(fixed_gain_column, spec.system, spec.gain, h, d, gam, spec.solvers, spec.condition_name)
-        else:
-            f = ex.submit(design_column, spec.system, spec.controller, spec.nc, h, d, gam, warm, spec.design)
-        in_flight[f] = (ci, (i_d, i_h))
-        busy.add(ci)
-
-    def fill():
-        for ci in range(len(chains)):
-            if len(in_flight) >= ex.slots:
-                return
-            if ci not in busy and chains[ci]:
-                submit(ci)
-
     run_local = getattr(ex, "run_local", None)
-    fill()
-    while in_flight:
+    feed.fill()
+    while feed.in_flight:
         if run_local is not None:
             run_local()           # this process's own column (if it has one), then collect the rest
-        finished, _ = cf.wait(list(in_flight), return_when=cf.FIRST_COMPLETED)
+        finished, _ = cf.wait(list(feed.in_flight), return_when=cf.FIRST_COMPLETED)
         for f in finished:
-            ci, (i_d, i_h) = in_flight.pop(f)
-            busy.discard(ci)
-            try:
-                res = f.result()
-            except Exception as e:  # a worker died (e.g. out of memory) or the cluster failed
-                res = {"error": f"worker failed: {e.__class__.__name__}: {e}", "wall_time": None, "worker": ""}
-            last_warm[ci] = res.get("warm")
+            ci, (i_d, i_h), res = feed.collect(f)
             pts, col = _column_rows(spec, i_d, i_h, open_cols[(i_d, i_h)], res, scr[(i_d, i_h)])
             store.write_points(pts, col)
             solved += 1 if "error" not in res else 0
@@ -382,8 +354,51 @@ def _drive(spec, store, ex, chains, deferred, open_cols, scr, bar) -> int:
             if i_d in deferred and deferred[i_d][0] == i_h:   # a chain head is done: release its runs
                 _, runs = deferred.pop(i_d)
                 chains.extend(_run_chain(i_d, run, res.get("warm")) for run in runs)
-        fill()
+        feed.fill()
     return solved
+
+
+class _Feed:
+    """The columns in flight on an executor, one per chain: submits each chain's next column
+    (warm-started from the chain's last result) and collects finished ones."""
+
+    def __init__(self, spec, ex, chains, open_cols):
+        self.spec, self.ex, self.chains, self.open_cols = spec, ex, chains, open_cols
+        self.in_flight, self.busy, self.last_warm = {}, set(), {}
+
+    def submit(self, ci):
+        from ._work import design_column, fixed_gain_column
+
+        spec = self.spec
+        (i_d, i_h), warm = self.chains[ci].popleft()
+        if warm == "chain":
+            warm = self.last_warm.get(ci)
+        gam = [(i_g, spec.gamma[i_g]) for i_g in self.open_cols[(i_d, i_h)]]
+        h, d = spec.h_max[i_h], spec.d[i_d]
+        if spec.fixed_gain:
+            f = self.ex.submit(fixed_gain_column, spec.system, spec.gain, h, d, gam, spec.solvers, spec.condition_name)
+        else:
+            f = self.ex.submit(design_column, spec.system, spec.controller, spec.nc, h, d, gam, warm, spec.design)
+        self.in_flight[f] = (ci, (i_d, i_h))
+        self.busy.add(ci)
+
+    def fill(self):
+        for ci in range(len(self.chains)):
+            if len(self.in_flight) >= self.ex.slots:
+                return
+            if ci not in self.busy and self.chains[ci]:
+                self.submit(ci)
+
+    def collect(self, f):
+        """(chain, column, result) of the finished future ``f``; a failed worker's result is an error."""
+        ci, col = self.in_flight.pop(f)
+        self.busy.discard(ci)
+        try:
+            res = f.result()
+        except Exception as e:  # a worker died (e.g. out of memory) or the cluster failed
+            res = {"error": f"worker failed: {e.__class__.__name__}: {e}", "wall_time": None, "worker": ""}
+        self.last_warm[ci] = res.get("warm")
+        return ci, col, res
 
 
 def _column_rows(spec, i_d, i_h, open_g, res, s):

@@ -57,29 +57,39 @@ def screen_gain(plant: System, F, h_values, *, n_delays: int = DEFAULT_DELAYS, n
     where = lambda p: f" at polytope point {np.round(alpha[p], 3).tolist()}" if plant.n_vertices > 1 else ""
     out = []
     for h in h_values:
-        # a proof: A + A_h not Hurwitz, or a Newton-confirmed root on the imaginary axis at a delay ≤ h
-        proof = np.where(margin == 0, a0 > ABSCISSA_TOL, confirmed & (margin > 0) & (margin <= h * (1 - 1e-9)))
-        if proof.any():
-            p = int(np.argmin(np.where(proof, margin, np.inf)))
-            m = float(margin[p])
-            msg = (f"unstable at constant delay h → 0 (A + A_h not Hurwitz: spectral abscissa {a0[p]:.3g} > 0)" if m == 0
-                   else f"unstable at constant delay h = {m:.4g}: a characteristic root crosses the imaginary axis at "
-                        f"ω = {float(omega[p]):.4g} (delay margin {m:.6g} ≤ h_max)")
-            out.append({"stable": False, "lower_bound": math.inf, "abscissa": float(a0[p]) if m == 0 else 0.0,
-                        "h_worst": m, "message": msg + where(p)})
-            continue
-        mask = delays <= h * (1 + 1e-12)
-        gg = g[:, mask]
-        ok = np.isfinite(gg)          # inf from the first delay that is not below the margin
-        if not ok.any():
-            out.append({"stable": True, "lower_bound": 0.0, "abscissa": None, "h_worst": None, "message": ""})
-            continue
-        gm = np.where(ok, gg, -np.inf)
-        j = np.unravel_index(np.argmax(gm), gm.shape)
-        hw = float(delays[mask][j[1]])
-        out.append({"stable": True, "lower_bound": float(gm[j]), "abscissa": None, "h_worst": hw,
-                    "message": f"constant-delay H∞ norm {float(gm[j]):.6g} at h = {hw:.4g}"})
+        row = _instability_row(h, margin, omega, confirmed, a0, where)
+        out.append(row if row is not None else _norm_row(h, delays, g))
     return out
+
+
+def _instability_row(h, margin, omega, confirmed, a0, where):
+    """screen_gain's row at h_max = h when instability is proven there (A + A_h not Hurwitz, or a
+    Newton-confirmed root on the imaginary axis at a delay ≤ h), else None. ``where(p)`` names polytope point p."""
+    proof = np.where(margin == 0, a0 > ABSCISSA_TOL, confirmed & (margin > 0) & (margin <= h * (1 - 1e-9)))
+    if not proof.any():
+        return None
+    p = int(np.argmin(np.where(proof, margin, np.inf)))
+    m = float(margin[p])
+    msg = (f"unstable at constant delay h → 0 (A + A_h not Hurwitz: spectral abscissa {a0[p]:.3g} > 0)" if m == 0
+           else f"unstable at constant delay h = {m:.4g}: a characteristic root crosses the imaginary axis at "
+                f"ω = {float(omega[p]):.4g} (delay margin {m:.6g} ≤ h_max)")
+    return {"stable": False, "lower_bound": math.inf, "abscissa": float(a0[p]) if m == 0 else 0.0,
+            "h_worst": m, "message": msg + where(p)}
+
+
+def _norm_row(h, delays, g):
+    """screen_gain's row at h_max = h of a stable loop: the largest norm ``g`` (polytope points × delays)
+    over the delays ≤ h."""
+    mask = delays <= h * (1 + 1e-12)
+    gg = g[:, mask]
+    ok = np.isfinite(gg)          # inf from the first delay that is not below the margin
+    if not ok.any():
+        return {"stable": True, "lower_bound": 0.0, "abscissa": None, "h_worst": None, "message": ""}
+    gm = np.where(ok, gg, -np.inf)
+    j = np.unravel_index(np.argmax(gm), gm.shape)
+    hw = float(delays[mask][j[1]])
+    return {"stable": True, "lower_bound": float(gm[j]), "abscissa": None, "h_worst": hw,
+            "message": f"constant-delay H∞ norm {float(gm[j]):.6g} at h = {hw:.4g}"}
 
 
 def frozen_norm(plant: System, F, h_max: float, *, n_delays: int = NORM_DELAYS, n_samples: int = NORM_SAMPLES,
