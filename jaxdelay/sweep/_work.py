@@ -64,7 +64,7 @@ def fixed_gain_column(system, controller, h_max: float, d, gammas, chain=None, c
         statuses = _statuses(system, r.certificate, gammas, gs if gs is not None else math.inf, why)
         return {"gamma_star": gs, "certificate": None if r.certificate is None else r.certificate.to_dict(),
                 "statuses": statuses, "sdp": 1, "sdp_solves": len(r.attempts), "iterations": None,
-                "wall_time": time.perf_counter() - t0, "worker": _worker_id(), "F": None, "warm": None,
+                "wall_time": time.perf_counter() - t0, "worker": _worker_id(), "warm": None,
                 "message": "" if r.certified else "; ".join(r.reasons)}
     except Exception as e:  # noqa: BLE001 - reported as status "error"
         return {"error": f"{e.__class__.__name__}: {e}", "traceback": traceback.format_exc(),
@@ -127,7 +127,6 @@ def _design_row(system, r, start, warm_start, gammas, solves_extra: int, t0) -> 
     why = (f"the smallest γ certified here (by {source}) is {gs:.6g}" if gs is not None
            else "the design found no certified controller: " + "; ".join(getattr(r, "reasons", []) or [str(r.status)]))
     statuses = _statuses(system, cert, gammas, gs if gs is not None else math.inf, why)
-    F = None if cert is None else cert.gain()
     iters = getattr(r, "iterations", None)
     # the column's "sdp_solves" counts solver calls, as a fixed-gain column's does (a result
     # without a SolveCount, e.g. another design function's: two per iteration)
@@ -135,7 +134,7 @@ def _design_row(system, r, start, warm_start, gammas, solves_extra: int, t0) -> 
     solves = (count.calls if count is not None else 2 * int(iters or 0) or 1) + solves_extra
     return {"gamma_star": gs, "certificate": None if cert is None else cert.to_dict(), "statuses": statuses,
             "sdp": 1, "sdp_solves": int(solves), "iterations": None if iters is None else int(iters),
-            "wall_time": time.perf_counter() - t0, "worker": _worker_id(), "F": F,
+            "wall_time": time.perf_counter() - t0, "worker": _worker_id(),
             "warm": cert if cert is not None else warm_start,
             "message": "" if cert is not None else "; ".join(getattr(r, "reasons", []) or [])}
 
