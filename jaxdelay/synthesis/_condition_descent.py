@@ -112,8 +112,7 @@ def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=
     from ..lmi.analysis import resolve_condition
     from ._design import _warm_gain
 
-    t0 = time.perf_counter()
-    opts = DesignOptions() if options is None else options
+    t0, opts = time.perf_counter(), (DesignOptions() if options is None else options)
     dof = controller == "dof"
     cond, d, more = resolve_condition(condition, dof, d)
     notes = list(notes) + more
