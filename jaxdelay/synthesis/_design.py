@@ -20,7 +20,7 @@ from .._search import largest_h
 from ..lmi.analysis import certify_values, check_rate, resolve_condition, solve_fixed_gain
 from ..types import ControllerKind, SolveCount
 from ..verification import verify
-from ._options import DesignOptions
+from ._options import DescentOptions, DesignOptions
 from ._default import RTOL_STEP, RTOL_WINDOW, WINDOW, descend
 from ._result import DesignResult
 from ._start import search_start
@@ -160,9 +160,7 @@ def _run(system, h_max, d, controller: ControllerKind, nc, gamma, condition, opt
                                       options=opts, notes=notes)
     if opts.method == "paper":
         from ._paper import design_paper
-        r = design_paper(system, h_max, d, controller=controller, nc=nc, gamma=gamma, max_iter=opts.max_iter,
-                         gain_bound=opts.gain_bound, gain_bound_kind=opts.gain_bound_kind, decay=opts.decay,
-                         progress=opts.progress)
+        r = design_paper(system, h_max, d, controller=controller, nc=nc, gamma=gamma, options=opts)
         r.notes = notes + r.notes
         return r
     t0 = time.perf_counter()
@@ -308,16 +306,15 @@ def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, cond,
     ``window_change``, ``last_step``, ``text``).
     """
     budget = max(int(max_iter), 1)
-    kw = dict(gamma_target=gamma, gain_bound=opts.gain_bound, gain_bound_kind=opts.gain_bound_kind, decay=opts.decay,
-              progress=opts.progress)
+    steps = DescentOptions.of(opts, gamma_target=gamma)
     out = {"cert": None, "history": [], "iterations": 0, "solves": count, "log": [], "origin": None, "notes": []}
     if not starts:
         out["convergence"] = None
         return out
-    best = _probe_starts(plant, starts, h_max, d, budget, kw, out)
+    best = _probe_starts(plant, starts, h_max, d, budget, steps, out)
     out["origin"] = best["origin"]
     cert, hist, info, g_an = _continue_and_polish(system, plant, dof, best, len(starts), h_max, d, gamma, cond, budget,
-                                                  kw, out)
+                                                  steps, out)
     cbest = min([x for x in (cert, best["c0"]) if x is not None], key=lambda x: x.gamma)
     out["cert"] = cbest
     out["history"] = hist + ([cbest.gamma] if cbest.gamma < hist[-1] else [])
@@ -332,9 +329,9 @@ def _tally(out: dict, lg, ns, idx) -> None:
     out["log"] += [dict(e, start=idx) for e in lg]
 
 
-def _probe_starts(plant, starts, h_max, d, budget, kw, out) -> dict:
+def _probe_starts(plant, starts, h_max, d, budget, steps, out) -> dict:
     """A few descent iterations from each start (all the budget when there is one); the best probe."""
-    n, progress = len(starts), kw["progress"]
+    n, progress = len(starts), steps.progress
     probes = []
     for idx, (c0, origin) in enumerate(starts):
         label = f"start {idx + 1}/{n}" + ("" if n == 1 else f": {origin}")
@@ -343,8 +340,8 @@ def _probe_starts(plant, starts, h_max, d, budget, kw, out) -> dict:
                       "phase": f"restart from {label} (γ of this start)"})
         its = budget - out["iterations"] if n == 1 else min(PROBE_ITER, max(budget - out["iterations"], 1))
         info = {}
-        F, vals, hist, lg, ns = descend(plant, c0.gain(), c0.point.values(), h_max, d, max_iter=its, it0=out["iterations"],
-                                        label=label, info=info, **kw)
+        F, vals, hist, lg, ns = descend(plant, c0.gain(), c0.point.values(), h_max, d,
+                                        steps.with_(max_iter=its, it0=out["iterations"], label=label), info)
         _tally(out, lg, ns, idx)
         probes.append({"idx": idx, "c0": c0, "origin": origin, "F": F, "vals": vals, "hist": [c0.gamma] + hist, "info": info})
         if info["stop"] == "target":
@@ -352,21 +349,22 @@ def _probe_starts(plant, starts, h_max, d, budget, kw, out) -> dict:
     return min(probes, key=lambda p: p["hist"][-1])
 
 
-def _continue_and_polish(system, plant, dof, best, n, h_max, d, gamma, cond, budget, kw, out):
+def _continue_and_polish(system, plant, dof, best, n, h_max, d, gamma, cond, budget, steps, out):
     """Continue the best probe to the budget and polish its end point (see :func:`_descend_starts`).
     Returns (certificate of the last polish or None, γ history, the descent's stop info, γ of the analysis)."""
-    progress = kw["progress"]
+    progress = steps.progress
     F, vals, hist, info = best["F"], best["vals"], best["hist"], best["info"]
     label = f"descent from start {best['idx'] + 1}/{n}"
     for rnd in range(POLISH_ROUNDS + 1):
         if info["stop"] == "budget" and out["iterations"] < budget and (n > 1 or rnd):
             if progress and (n > 1 and rnd == 0):
                 progress({"iteration": out["iterations"], "gamma": hist[-1], "lambda": None, "phase": f"continue {label}"})
-            F, vals, h2, lg, ns = descend(plant, F, vals, h_max, d, max_iter=budget - out["iterations"],
-                                          it0=out["iterations"], label=label, info=info, **kw)
+            F, vals, h2, lg, ns = descend(plant, F, vals, h_max, d,
+                                          steps.with_(max_iter=budget - out["iterations"], it0=out["iterations"], label=label),
+                                          info)
             _tally(out, lg, ns, best["idx"])
             hist = hist + h2
-        cert, g_an = _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, kw["decay"], out["solves"])
+        cert, g_an = _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, steps.decay, out["solves"])
         if cert is None or cert.gamma >= hist[-1] * (1 - 10 * RTOL_WINDOW) or info["stop"] == "target" \
                 or out["iterations"] >= budget or rnd == POLISH_ROUNDS:
             break
@@ -428,9 +426,8 @@ def _walk_up(system, plant, dof, c, h, h_max, d, cond, opts: DesignOptions, coun
     halved towards 1 on failure) until h_max. Returns (last certificate, its h, descent iterations)."""
     iters, factor, progress = 0, 1.5, opts.progress
     while h < h_max:
-        Fc, vals, hs, lg, ns = descend(plant, c.gain(), c.point.values(), h, d, max_iter=8, gain_bound=opts.gain_bound,
-                                       gain_bound_kind=opts.gain_bound_kind, decay=opts.decay, progress=progress,
-                                       it0=iters)
+        Fc, vals, hs, lg, ns = descend(plant, c.gain(), c.point.values(), h, d,
+                                       DescentOptions.of(opts, max_iter=8, it0=iters))
         iters += len(lg)
         count += ns
         hn = min(h_max, h * factor)
@@ -602,38 +599,48 @@ def design_max_h(system: System, gamma: float, d: float | None = None, *, h_star
     t0 = time.perf_counter()
     problem = {k: kw.pop(k) for k in ("controller", "nc", "condition") if k in kw}
     opts = DesignOptions.from_keywords(kw.pop("options", None), **kw)
-    warm = opts.warm_start
-    best = None
-    hist = []
-    iters, count = 0, SolveCount()
+    run = _DesignsAlongH(system, gamma, d, problem, opts, progress)
+    h = h_start or (getattr(getattr(opts.warm_start, "certificate", opts.warm_start), "h_max", None) or 0.5)
+    hi = largest_h(run, h, grow=1.5, shrink=2.0, h_min=1e-3, h_cap=h_cap, rtol=rtol).hi
+    return run.result(hi, time.perf_counter() - t0)
 
-    def run(h):
-        nonlocal best, iters, warm, count
-        wc = getattr(warm, "certificate", warm)
-        settled = wc is not None and getattr(wc, "gamma", math.inf) <= gamma * (1 + 1e-9)
-        o = opts.with_(warm_start=warm, explore=not settled) if opts.method == "default" else opts
-        r = design(system, h, d, gamma=gamma, options=o, **problem)
-        iters += r.iterations
-        count += r.solves
-        hist.append({"h_max": h, "certified": r.certified, "gamma": r.gamma, "iterations": r.iterations})
-        if progress:
-            progress({"iteration": iters, "gamma": r.gamma, "lambda": None, "phase": f"h_max={h:.5g} {'ok' if r.certified else 'no'}"})
-        if r.certified and (best is None or h > best.h_max):
-            best = r
-            warm = r
+
+class _DesignsAlongH:
+    """The designs of :func:`design_max_h`: called with h_max, designs there (warm-started from the
+    largest certified design so far; no exploration once that one reaches γ) and says whether it
+    certified; keeps the best (largest certified h_max), the record and the summed iterations and solves."""
+
+    def __init__(self, system, gamma, d, problem: dict, opts: DesignOptions, progress):
+        self.system, self.gamma, self.d, self.problem, self.opts, self.progress = system, gamma, d, problem, opts, progress
+        self.warm, self.best, self.hist, self.iters, self.count = opts.warm_start, None, [], 0, SolveCount()
+
+    def __call__(self, h) -> bool:
+        wc = getattr(self.warm, "certificate", self.warm)
+        settled = wc is not None and getattr(wc, "gamma", math.inf) <= self.gamma * (1 + 1e-9)
+        o = self.opts.with_(warm_start=self.warm, explore=not settled) if self.opts.method == "default" else self.opts
+        r = design(self.system, h, self.d, gamma=self.gamma, options=o, **self.problem)
+        self.iters += r.iterations
+        self.count += r.solves
+        self.hist.append({"h_max": h, "certified": r.certified, "gamma": r.gamma, "iterations": r.iterations})
+        if self.progress:
+            self.progress({"iteration": self.iters, "gamma": r.gamma, "lambda": None,
+                           "phase": f"h_max={h:.5g} {'ok' if r.certified else 'no'}"})
+        if r.certified and (self.best is None or h > self.best.h_max):
+            self.best = r
+            self.warm = r
         return r.certified
 
-    h = h_start or (getattr(getattr(warm, "certificate", warm), "h_max", None) or 0.5)
-    hi = largest_h(run, h, grow=1.5, shrink=2.0, h_min=1e-3, h_cap=h_cap, rtol=rtol).hi
-    wall = time.perf_counter() - t0
-    if best is None:
-        return DesignResult(False, None, None, d, None, iters, [], "not_certified", wall, None,
-                            [f"no h_max >= 1e-3 found with certified γ <= {gamma:g}"], opts.method,
-                            solves=count, extra={"h_history": hist})
-    best.iterations, best.solves, best.wall_time = iters, count, wall
-    best.extra["h_history"] = hist
-    best.extra["h_upper_tried"] = hi
-    return best
+    def result(self, hi, wall) -> DesignResult:
+        """The best design, carrying the search's totals and record (``hi``: the upper end tried)."""
+        best = self.best
+        if best is None:
+            return DesignResult(False, None, None, self.d, None, self.iters, [], "not_certified", wall, None,
+                                [f"no h_max >= 1e-3 found with certified γ <= {self.gamma:g}"], self.opts.method,
+                                solves=self.count, extra={"h_history": self.hist})
+        best.iterations, best.solves, best.wall_time = self.iters, self.count, wall
+        best.extra["h_history"] = self.hist
+        best.extra["h_upper_tried"] = hi
+        return best
 
 
 def _same_plant(cert) -> dict:
