@@ -19,8 +19,11 @@ barrier, ``batched/_margin.py``) and in the objective of :func:`jaxdelay.norm_de
 beside a real eig). A reproducer, plant 370 of the soundness campaign
 (``python tools/soundness_campaign.py``'s chunk 14; a dynamics-started DOF design), hung within
 10 minutes with the default pool twice, and finished in 425 s with ``PJRT_NPROC=16``. A larger
-pool does not remove the race, it makes it need that many concurrent LAPACK calls, more than the
-computations here have. The same re-entrancy wedge is reported for XLA CPU's FFT thunks
+pool does not remove the race, it makes it need that many concurrent LAPACK calls. It is not free:
+the pool's idle threads spin, and on 2 cores ``tests/test_batched_hinf_range.py`` with
+``test_batched_margin.py`` took 35 s with 2 threads, 40 s with 4 and 148 s with 16 (the whole test
+suite 13.4 min with 16). Hence 4, twice the default on a 2-core machine; with 4 the reproducer has
+not been run to the end, so this is a mitigation, not a proven fix. The same re-entrancy wedge is reported for XLA CPU's FFT thunks
 (PyAutoLabs/PyAutoFit#1530).
 
 The library leaves XLA alone (a user's process is theirs); users who call the batched functions
@@ -31,7 +34,7 @@ from __future__ import annotations
 import os
 
 FLAG = "--xla_cpu_multi_thread_eigen=false"
-POOL_THREADS = 16
+POOL_THREADS = 4
 
 
 def configure_program() -> bool:

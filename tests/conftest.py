@@ -1,4 +1,4 @@
-# As the program does (jaxdelay/_xla.py): no XLA intra-op Eigen pool and a CPU pool of 16 threads, set before JAX loads (a
+# As the program does (jaxdelay/_xla.py): no XLA intra-op Eigen pool and a CPU pool of 4 threads, set before JAX loads (a
 # re-entrancy deadlock of batched LU on 2 cores, and faster on batches of tiny matrices).
 from jaxdelay import _xla
 
