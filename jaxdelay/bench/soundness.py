@@ -188,7 +188,7 @@ def fine_factor(fastest_mode: float) -> int:
 
 def _fine_ratio(cl, vtx, h_max, rate, w0, seed, fine: int = FINE) -> float:
     """‖z‖/‖w‖ of one disturbance (the campaign's start w0, held over each coarse step) in a NumPy
-    method-of-steps simulation at dt = SIM_DT/FINE: Heun's method, the delayed state by linear
+    method-of-steps simulation at dt = SIM_DT/fine (``fine`` from :func:`fine_factor`): Heun's method, the delayed state by linear
     interpolation of the stored trajectory (zero initial history), the same switching and delay
     profile. Used only when the jitted simulation diverged at SIM_DT, to tell a stiff loop (bounded
     at the finer step) from an unstable one (diverges there too: then the certificate is false)."""
