@@ -2,11 +2,14 @@
 
 Faults are injected by monkeypatching ``cvxpy.Problem.solve`` (what :func:`jaxdelay.lmi._solvers.solve`
 calls for every solver of the chain): a raised ``SolverError``, inaccurate statuses, NaN in the
-returned matrices, and "optimal" points that do not satisfy the LMI or understate γ. The
+returned matrices, and "optimal" points that do not satisfy the LMI or understate γ. The descent's
+steps reach Clarabel directly (:func:`jaxdelay.lmi._solvers.solve_data`); their faults are injected
+by replacing ``clarabel.DefaultSolver``. The
 independent check is :func:`jaxdelay.verify.verify` (exact arithmetic) on whatever comes back.
 """
 import json
 
+import clarabel
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -112,6 +115,55 @@ def indefinite_S(problem, name, real):
         return out
     v.save_value(-np.array(v.value))
     return out
+
+
+REAL_CLARABEL = clarabel.DefaultSolver
+
+
+class _Faulted:
+    """A Clarabel solution with a changed status or point."""
+
+    def __init__(self, sol, x=None, status=None):
+        self._sol = sol
+        self.status = sol.status if status is None else status
+        self.x = sol.x if x is None else x
+
+    def __getattr__(self, name):  # everything else (z, s, iterations, …) as the real solution has it
+        return getattr(self._sol, name)
+
+
+def direct_error(sol, q):
+    return _Faulted(sol, status="NumericalError")
+
+
+def direct_nan(sol, q):
+    x = np.array(sol.x, float)
+    x[0] = np.nan
+    return _Faulted(sol, x=list(x))
+
+
+def direct_shrink_gamma(sol, q):
+    """The objective is γ²: its coordinate claims a quarter of the optimum."""
+    x = np.array(sol.x, float)
+    x[int(np.argmax(q))] *= 0.25
+    return _Faulted(sol, x=list(x))
+
+
+def inject_direct(monkeypatch, fault):
+    """Replace clarabel.DefaultSolver: every direct solve returns ``fault(solution, q)``. Returns the
+    list of calls."""
+    calls = []
+
+    class Fake:
+        def __init__(self, P, q, A, b, cones, settings):
+            self.q, self.real = np.asarray(q), REAL_CLARABEL(P, q, A, b, cones, settings)
+
+        def solve(self):
+            calls.append(1)
+            return fault(self.real.solve(), self.q)
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", Fake)
+    return calls
 
 
 def certified_honestly(s, r, gamma_honest):
@@ -261,6 +313,7 @@ def test_cli_unexpected_solver_exception_is_one_line(monkeypatch, capsys):
 
 SMALL = load_system("paper:2")  # two states: each design is a handful of small SDPs
 FAULTS = {"error": raise_error, "nan": nan_in("P"), "gamma/2": shrink_gamma}
+DIRECT_FAULTS = {"error": direct_error, "nan": direct_nan, "gamma/2": direct_shrink_gamma}
 
 
 @pytest.mark.parametrize("name", list(FAULTS))
@@ -271,6 +324,7 @@ def test_design_under_faults_never_certifies_a_lie(monkeypatch, name):
         pytest.skip("jaxdelay.synthesis.design not in this checkout yet")
     s = SMALL
     inject(monkeypatch, FAULTS[name])
+    inject_direct(monkeypatch, DIRECT_FAULTS[name])
     try:
         res = design(s, 0.3, gamma=5.0, max_iter=3, starts=1)
     except Exception as e:  # a failure may be reported by raising, but only as the package's error types
@@ -280,3 +334,45 @@ def test_design_under_faults_never_certifies_a_lie(monkeypatch, name):
     if res.certified:
         monkeypatch.setattr(cp.Problem, "solve", REAL_SOLVE)
         assert verify(s, res.certificate).certified and res.gamma <= 5.0 * (1 + 1e-9)
+
+
+def _step_at_design_point(s, h=0.3):
+    """A descent step of ``s`` loaded at a certified design's point (balanced coordinates)."""
+    from jaxdelay.lmi.analysis import balancing_transform, transform_system
+    from jaxdelay.synthesis import design
+    from jaxdelay.synthesis._steps import LinearizedStep
+
+    res = design(s, h, max_iter=2, starts=1)
+    pt, F0 = res.certificate.point.values(), res.certificate.gain()
+    T = balancing_transform(pt["P"])
+    pl = transform_system(s, T)
+    step = LinearizedStep(pl, False)
+    step.set(pl, F0, T.T @ pt["P"] @ T, T.T @ pt["S"] @ T, h, None, 1.0, gamma2_cap=pt["gamma2"] * 1.5)
+    return pl, step
+
+
+def test_step_falls_back_to_the_chain_when_clarabel_fails(monkeypatch):
+    """A failed direct Clarabel solve hands the same SDP (as a cvxpy problem) to the next solver of
+    the chain: SCS then reaches the direct optimum (1e-3 relative, SCS's accuracy here)."""
+    s = SMALL
+    pl, step = _step_at_design_point(s)
+    st, _ = step.solve(["CLARABEL"])
+    assert st == "optimal"
+    clean = step.values()["gamma2"]
+    inject_direct(monkeypatch, direct_error)
+    status, attempts = step.solve(["CLARABEL", "SCS"])
+    assert [a.solver for a in attempts] == ["CLARABEL", "SCS"] and attempts[0].status == "solver_error"
+    assert status in ("optimal", "optimal_inaccurate")
+    assert step.values()["gamma2"] == pytest.approx(clean, rel=1e-3)
+
+
+@pytest.mark.parametrize("fault", [direct_nan, direct_shrink_gamma], ids=["nan", "gamma/4"])
+def test_step_lie_is_caught_by_the_float_check(monkeypatch, fault):
+    """A point that is NaN or claims too small a γ is rejected before the descent could accept it."""
+    from jaxdelay.synthesis._steps import strictly_feasible
+    s = SMALL
+    pl, step = _step_at_design_point(s)
+    inject_direct(monkeypatch, fault)
+    step.solve(["CLARABEL"])
+    v = step.values()
+    assert v["gamma2"] is None or not strictly_feasible(pl, v, 0.3, None)

@@ -210,21 +210,44 @@ def test_uncontrollable_unstable_plant_is_an_infeasible_start():
 @pytest.mark.parametrize("kw", [dict(max_iter=6, starts=2), dict(controller="dof", nc=1, max_iter=4, starts=1),
                                 dict(condition="wirtinger", max_iter=2, starts=1), dict(method="paper", gamma=4.0, max_iter=40)],
                          ids=["sof", "dof", "wirtinger", "paper"])
-def test_reported_sdp_solves_are_the_solves_made(ex2, monkeypatch, kw):
-    """sdp_solves is the number of SDPs the design really solved: every one goes through
-    lmi._solvers.solve, counted here independently (the starts, ray search, descent, polish and, for
-    DOF, the SOF stage; for a non-paper condition also its paper-condition start)."""
+def _count_sdps(monkeypatch):
+    """Count every SDP a design solves, at the two doors they go through: lmi._solvers.solve (cvxpy
+    problems) and lmi._solvers.solve_data (the descent's steps as conic data; its fallback to the rest
+    of the chain goes through solve again and is one SDP, not two). Returns the counter dict."""
     from jaxdelay.lmi import _solvers
-    calls = {"sdp": 0, "attempts": 0}
-    real = _solvers.solve
+    calls = {"sdp": 0, "attempts": 0, "inside": False}
+    real, real_data = _solvers.solve, _solvers.solve_data
 
     def counting(problem, *a, **k):
         status, attempts = real(problem, *a, **k)
-        calls["sdp"] += 1
-        calls["attempts"] += len(attempts)
+        if not calls["inside"]:
+            calls["sdp"] += 1
+            calls["attempts"] += len(attempts)
         return status, attempts
 
+    def counting_data(*a, **k):
+        calls["inside"] = True
+        try:
+            status, attempts, x = real_data(*a, **k)
+        finally:
+            calls["inside"] = False
+        calls["sdp"] += 1
+        calls["attempts"] += len(attempts)
+        return status, attempts, x
+
     monkeypatch.setattr(_solvers, "solve", counting)
+    monkeypatch.setattr(_solvers, "solve_data", counting_data)
+    return calls
+
+
+@pytest.mark.parametrize("kw", [dict(max_iter=6, starts=2), dict(controller="dof", nc=1, max_iter=4, starts=1),
+                                dict(condition="wirtinger", max_iter=2, starts=1), dict(method="paper", gamma=4.0, max_iter=40)],
+                         ids=["sof", "dof", "wirtinger", "paper"])
+def test_reported_sdp_solves_are_the_solves_made(ex2, monkeypatch, kw):
+    """sdp_solves is the number of SDPs the design really solved, counted here independently (the
+    starts, ray search, descent, polish and, for DOF, the SOF stage; for a non-paper condition also its
+    paper-condition start)."""
+    calls = _count_sdps(monkeypatch)
     r = design(ex2, 0.3, **kw)
     assert r.certified, r.reasons
     assert calls["sdp"] > 0 and r.sdp_solves == calls["sdp"] and r.solves.calls == calls["attempts"]
@@ -232,14 +255,75 @@ def test_reported_sdp_solves_are_the_solves_made(ex2, monkeypatch, kw):
 
 
 def test_design_max_h_sums_the_solves_of_its_designs(ex2, monkeypatch):
-    from jaxdelay.lmi import _solvers
-    n = [0]
-    real = _solvers.solve
-
-    def counting(*a, **k):
-        n[0] += 1
-        return real(*a, **k)
-
-    monkeypatch.setattr(_solvers, "solve", counting)
+    calls = _count_sdps(monkeypatch)
     r = design_max_h(ex2, 2.5, None, h_start=0.3, rtol=0.2, max_iter=3, starts=1)
-    assert r.certified and r.sdp_solves == n[0] > 0
+    assert r.certified and r.sdp_solves == calls["sdp"] > 0
+
+
+def _reference_step(plant, F0, P0, S0, h_max, d, tau, cap, bound_kind, alpha, decay):
+    """The descent's step SDP written in cvxpy from omega_hat on cvxpy expressions (the formulation the
+    step had before it was written straight into conic data): an independent second statement."""
+    import cvxpy as cp
+    from jaxdelay.lmi.analysis import CVX_OPS, lmi_le, positive_definite, sym_var
+    from jaxdelay.lmi.conditions import omega_hat
+    from jaxdelay.synthesis._steps import _gain_part
+
+    n, m, p, q, r = plant.n, plant.m, plant.p, plant.q, plant.r
+    F = cp.Variable((m, p))
+    P, R, S = sym_var(n, "P"), sym_var(n, "R"), sym_var(n, "S")
+    Q = sym_var(n, "Q") if d is not None else None
+    g2 = cp.Variable(nonneg=True)
+    cons = positive_definite(1e-7, P, R, S, Q) + [g2 <= cap]
+    for i in range(plant.n_vertices):
+        v = plant.vertex(i)
+        lin = (omega_hat(v, F0, P, Q, R, S, 1 / h_max ** 2, g2, None if d is None else 1 - d, shift=decay, ops=CVX_OPS)
+               + _gain_part(v, F, P0, S0, decay, CVX_OPS) - _gain_part(v, F0, P0, S0, decay, NUMPY))
+        a, b = remainder_factors(v, P - P0, S - S0, F - F0, n, q, r)
+        M = cp.bmat([[lin, a.T, b.T], [a, -np.eye(m) / tau, np.zeros((m, m))], [b, np.zeros((m, m)), -tau * np.eye(m)]])
+        cons.append(lmi_le(M, 1e-7))
+    if bound_kind == "spectral":
+        cons.append(cp.bmat([[-alpha * np.eye(p), F.T], [F, -np.eye(m)]]) << 0)
+    elif bound_kind == "trace":
+        cons.append(cp.sum_squares(F) <= alpha)
+    prob = cp.Problem(cp.Minimize(g2), cons)
+    prob.solve(solver="CLARABEL")
+    return prob.status, g2.value
+
+
+@pytest.mark.parametrize("spec,rate,bound_kind,decay", [("paper:2", False, None, None), ("paper:3", True, "spectral", 0.1),
+                                                        ("own:1", False, "trace", None)])
+def test_step_conic_data_matches_cvxpy_statement(spec, rate, bound_kind, decay):
+    """The step's conic data (Clarabel directly) and the same SDP stated in cvxpy reach the same optimal
+    γ² to 1e-6 relative, at a certified design point (so the step is feasible), and the cvxpy problem the
+    step builds for the solvers after Clarabel (from its own data) solves to the same value too. (Not
+    Example 1: with gains of order 10⁴ the three statements agree only to about 1e-3 in plant
+    coordinates, the solver's accuracy there.) The point is put in the balanced coordinates in which the
+    descent solves its steps."""
+    from jaxdelay.lmi import _solvers
+    from jaxdelay.synthesis._steps import LinearizedStep
+
+    s = load_system(spec)
+    d = 0.3 if rate else None
+    h = 0.3
+    res = design(s, h, d, max_iter=2, starts=1)
+    assert res.certified
+    pt = res.certificate.point.values()
+    F0 = res.certificate.gain()
+    # in the coordinates the descent solves in (P̃ = I)
+    from jaxdelay.lmi.analysis import balancing_transform, transform_system
+    T = balancing_transform(pt["P"])
+    s = transform_system(s, T)
+    pt = dict(pt, P=T.T @ pt["P"] @ T, S=T.T @ pt["S"] @ T)
+    cap, tau = pt["gamma2"] * 1.5, 1.0
+    alpha = 4.0 * max(np.linalg.norm(F0, 2) ** 2, 1.0) if bound_kind == "spectral" else 4.0 * max(np.sum(F0 ** 2), 1.0)
+    step = LinearizedStep(s, rate, bound_kind)
+    step.set(s, F0, pt["P"], pt["S"], h, d, tau, gamma2_cap=cap, alpha=alpha, decay=decay)
+    status, attempts = step.solve(["CLARABEL"])
+    ref_status, ref = _reference_step(s, F0, pt["P"], pt["S"], h, d, tau, cap, bound_kind, alpha, decay)
+    assert status == "optimal" and ref_status == "optimal"
+    assert attempts[0].solver == "CLARABEL"
+    assert step.values()["gamma2"] == pytest.approx(ref, rel=1e-6)
+    data = step.data()
+    prob, read = step._cvxpy_problem(data)
+    prob.solve(solver="CLARABEL")
+    assert prob.status == "optimal" and prob.value == pytest.approx(ref, rel=1e-6)

@@ -9,6 +9,8 @@ import time
 import warnings
 
 import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
 
 from .._interrupt import raise_if_pending
 
@@ -86,3 +88,69 @@ def solve(problem: cp.Problem, chain: list[str] | None = None, *, accept_inaccur
     for v in problem.variables():
         v.value = None
     return attempts[-1].status if attempts else "no_solver", attempts
+
+
+@dataclasses.dataclass
+class ConicData:
+    """min c'x subject to b − A x ∈ K, in Clarabel's form: ``cones`` is a list of ("psd", k) (the upper
+    triangle, column-major, off-diagonal entries scaled by √2), ("nonneg", k) and ("soc", k), in the
+    order of A's rows."""
+
+    c: np.ndarray
+    A: "sp.csc_matrix"
+    b: np.ndarray
+    cones: list
+
+
+def _clarabel_cones(cones):
+    import clarabel
+
+    make = {"psd": clarabel.PSDTriangleConeT, "nonneg": clarabel.NonnegativeConeT, "soc": clarabel.SecondOrderConeT}
+    return [make[kind](k) for kind, k in cones]
+
+
+def solve_data(data: ConicData, chain: list[str] | None, fallback) -> tuple[str, list[Attempt], np.ndarray | None]:
+    """Solve conic data: Clarabel directly (no modelling layer: nothing to canonicalise) when it is first
+    in ``chain``, then the rest of the chain on ``fallback()``, a cvxpy problem of the same data and a
+    function of its variables' values returning x (see :func:`solve`). Returns (status, attempts, x);
+    x is None when no point came back. A clean Clarabel status ends it; an inaccurate one is kept as
+    the candidate if the rest of the chain finds nothing clean."""
+    import clarabel
+    from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
+
+    chain = chain or default_chain()
+    attempts: list[Attempt] = []
+    candidate = None
+    if chain and chain[0] == "CLARABEL":
+        raise_if_pending()
+        t0 = time.perf_counter()
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        for k, v in SOLVER_OPTIONS["CLARABEL"].items():
+            setattr(settings, k, v)
+        n = data.A.shape[1]
+        try:
+            sol = clarabel.DefaultSolver(sp.csc_matrix((n, n)), data.c, data.A, data.b, _clarabel_cones(data.cones),
+                                         settings).solve()
+            status, err = CLARABEL.STATUS_MAP.get(str(sol.status), "solver_error"), None
+        except (ArithmeticError, ValueError, RuntimeError) as e:  # pragma: no cover - Clarabel raises on bad data only
+            sol, status, err = None, "solver_error", f"{e.__class__.__name__}: {str(e)[:200]}"
+        present = status in SOLUTION_PRESENT + INACCURATE and err is None
+        x = np.array(sol.x, float) if present else None
+        attempts.append(Attempt("CLARABEL", status, float(sol.solve_time) if sol is not None else float("nan"),
+                                time.perf_counter() - t0, float(sol.obj_val) if present else None, err))
+        if status in SOLUTION_PRESENT or status in INFEASIBLE:
+            return status, attempts, x
+        if present:
+            candidate = (status, x)
+        chain = chain[1:]
+    if chain:
+        problem, read = fallback()
+        status, more = solve(problem, chain)
+        attempts += more
+        if status in SOLUTION_PRESENT or status in INFEASIBLE or candidate is None:
+            present = status in SOLUTION_PRESENT + INACCURATE
+            return status, attempts, read() if present else None
+    if candidate is not None:
+        return candidate[0], attempts, candidate[1]
+    return (attempts[-1].status if attempts else "no_solver"), attempts, None

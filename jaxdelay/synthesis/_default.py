@@ -19,7 +19,7 @@ from ..lmi import _solvers
 from ..lmi.analysis import back_transform, balancing_transform, transform_system
 from ..types import SolveCount
 from ._options import DescentOptions
-from ._steps import LinearizedStep, get_step, strictly_feasible
+from ._steps import LinearizedStep, strictly_feasible
 
 
 def _cond(P):
@@ -119,11 +119,11 @@ class _Descent:
         coordinates, whether it solved and passed the float check of the true LMI, τ)."""
         o = self.opts
         pl, Pt, St = self.balanced()
-        step = get_step(LinearizedStep, pl, self.d is not None, o.bound_kind, o.decay)
+        step = LinearizedStep(pl, self.d is not None, o.bound_kind)
         tau = self.tau_f * max(np.linalg.norm(self.F), 1.0) / max(np.linalg.norm(Pt), 1e-12)
-        step.set(self.F, Pt, St, self.h_max, self.d, tau, gamma2_cap=self.cur["gamma2"] * (1 + 1e-9) + 1e-300,
-                 alpha=None if o.gain_bound is None else float(o.gain_bound))
-        status, attempts = _solvers.solve(step.problem, o.chain)  # solver warnings are silenced there
+        step.set(pl, self.F, Pt, St, self.h_max, self.d, tau, gamma2_cap=self.cur["gamma2"] * (1 + 1e-9) + 1e-300,
+                 alpha=None if o.gain_bound is None else float(o.gain_bound), decay=o.decay)
+        status, attempts = step.solve(o.chain)
         self.solves.add(attempts)
         new = step.values()
         ok = new["F"] is not None and new["gamma2"] is not None and status not in _solvers.INFEASIBLE

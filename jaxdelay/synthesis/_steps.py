@@ -10,24 +10,71 @@ and ``remainder_factors`` gives (B_u'Π', ΔF Ψ) for the convex overbound (a te
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import cvxpy as cp
+import scipy.sparse as sp
 
 from .._system import System
+from ..lmi import _solvers
 from ..lmi._cache import cached
 from ..lmi.analysis import CVX_OPS, EPS, lmi_le, positive_definite, sym_var
 from ..lmi.conditions import NUMPY, block_sizes, omega, omega_hat
+from ..lmi.conditions._ops import Ops
 
 
 def _zero(r, c):
     return np.zeros((r, c))
 
 
+class _Stack(np.ndarray):
+    """A stack of matrices (k × r × c) whose ``.T`` transposes each matrix: lets the one LMI builder
+    (written with ``@``, ``+``, ``*`` and ``.T``) evaluate k points in one NumPy call."""
+
+    @property
+    def T(self):
+        return np.swapaxes(self, -1, -2)
+
+
+def _stack(arr) -> _Stack:
+    return np.asarray(arr, float).view(_Stack)
+
+
+def _hcat(blocks):
+    """Horizontal concatenation of matrices or stacks (2-D blocks are broadcast to the stack)."""
+    lead = max((np.shape(b)[:-2] for b in blocks), key=len)
+    out = np.concatenate([np.broadcast_to(b, lead + np.shape(b)[-2:]) for b in blocks], axis=-1)
+    return out.view(_Stack) if lead else out
+
+
+def _stacked_bmat(rows):
+    """np.block for rows of 2-D blocks and stacks of blocks (broadcast to the stack), written into one
+    preallocated array (np.block's checks cost more than the arithmetic at these sizes)."""
+    lead = max((np.shape(b)[:-2] for row in rows for b in row), key=len)
+    hs = [np.shape(row[0])[-2] for row in rows]
+    ws = [np.shape(b)[-1] for b in rows[0]]
+    out = np.empty(lead + (sum(hs), sum(ws)))
+    r0 = 0
+    for row, h in zip(rows, hs):
+        c0 = 0
+        for blk, w in zip(row, ws):
+            out[..., r0:r0 + h, c0:c0 + w] = blk
+            c0 += w
+        r0 += h
+    return out
+
+
+STACKED = Ops(_stacked_bmat, lambda r, c: np.zeros((r, c)), lambda k: np.eye(k), lambda h: 1.0 / (h * h))
+FAST = STACKED  # the same arithmetic as NUMPY for 2-D blocks, without np.block's overhead
+
+
 def remainder_factors(v, dP, dS, dF, n, q, r):
-    """(a, b) with B(ΔX, ΔF) = a'b + b'a at vertex ``v`` (shapes m × N and m × N)."""
+    """(a, b) with B(ΔX, ΔF) = a'b + b'a at vertex ``v`` (shapes m × N and m × N; NumPy stacks of
+    ΔP, ΔS, ΔF give stacks of a, b)."""
     sizes = block_sizes(n, q, r)
     Pi_t = cp.hstack([dP, _zero(n, n), _zero(n, n), _zero(n, q), dS, _zero(n, r)]) if isinstance(dP, cp.Expression) \
-        else np.hstack([dP, _zero(n, n), _zero(n, n), _zero(n, q), dS, _zero(n, r)])
+        else _hcat([dP, _zero(n, n), _zero(n, n), _zero(n, q), dS, _zero(n, r)])
     Psi = np.hstack([np.asarray(v.Cy), _zero(v.Cy.shape[0], n), _zero(v.Cy.shape[0], n), np.asarray(v.Dyw),
                      _zero(v.Cy.shape[0], n), _zero(v.Cy.shape[0], r)])
     assert Psi.shape[1] == sum(sizes)
@@ -36,74 +83,195 @@ def remainder_factors(v, dP, dS, dF, n, q, r):
     return a, b
 
 
+def _sym_basis(n):
+    """The symmetric basis, E_ii and E_ij + E_ji (i < j), as a stack, in the order of the upper
+    triangle column by column (Clarabel's svec order)."""
+    idx = [(i, j) for j in range(n) for i in range(j + 1)]
+    E = np.zeros((len(idx), n, n))
+    for k, (i, j) in enumerate(idx):
+        E[k, i, j] = E[k, j, i] = 1.0
+    return E
+
+
+def _svec(k):
+    """(rows of vec(M) that svec keeps, their scale): the upper triangle column by column, off-diagonal
+    entries times √2, so that svec(X)'svec(Y) = trace(XY)."""
+    idx = [(i, j) for j in range(k) for i in range(j + 1)]
+    return np.array([i + j * k for i, j in idx]), np.array([1.0 if i == j else math.sqrt(2.0) for i, j in idx])
+
+
+def step_matrix(v, F0, P0, S0, LK, F, h_inv2, gamma2, one_minus_d, decay, tau, ops=NUMPY, C0=None):
+    """The step's constraint matrix at vertex ``v`` for the point (LK = (P, Q, R, S), γ², F):
+
+        [[Ω̂(X, F₀) + Ω̂(X₀, F) − Ω̂(X₀, F₀),  a',        b'      ],
+         [a,                                 −I/τ,      0       ],
+         [b,                                 0,         −τ I    ]]  ⪯ 0,
+
+    (a, b) = :func:`remainder_factors` (ΔX = X − X₀, ΔF = F − F₀), Ω̂ = :func:`omega_hat` (the F-free
+    terms of Ω̂(X₀, ·) cancel, so :func:`_gain_part` is used for it). Affine in (X, F). With ``ops =
+    STACKED`` and stacks of points, one call evaluates a stack of matrices. ``C0``: Ω̂(X₀, F₀)'s gain
+    part, if already computed."""
+    P, Q, R, S = LK
+    n, m = P0.shape[0], F0.shape[0]
+    q, r = np.shape(v.Bw)[1], np.shape(v.Cz)[0]
+    lin = (omega_hat(v, F0, P, Q, R, S, h_inv2, gamma2, one_minus_d, shift=decay, ops=ops)
+           + _gain_part(v, F, P0, S0, decay, ops) - (_gain_part(v, F0, P0, S0, decay, FAST) if C0 is None else C0))
+    a, b = remainder_factors(v, P - P0, S - S0, F - F0, n, q, r)
+    return ops.bmat([[lin, a.T, b.T], [a, -np.eye(m) / tau, _zero(m, m)], [b, _zero(m, m), -tau * np.eye(m)]])
+
+
+class _AffineMap:
+    """The step matrix of one vertex as vec(M) = G x + g (column-major vec), x = the coordinates of P,
+    R, S (and Q) in :func:`_sym_basis`, then γ², then vec(F); evaluated by :func:`step_matrix` at the
+    zero point and along every coordinate (two stacked calls)."""
+
+    def __init__(self, n, m, p, rate_bound):
+        self.n, self.m, self.p, self.rate_bound = n, m, p, rate_bound
+        self.E = _sym_basis(n)
+        self.names = ("P", "R", "S", "Q") if rate_bound else ("P", "R", "S")
+        self.nb = len(self.E)
+        self.size = len(self.names) * self.nb + 1 + m * p
+
+    def offset(self, name):
+        return {"gamma2": len(self.names) * self.nb, "F": len(self.names) * self.nb + 1}.get(name) \
+            if name in ("gamma2", "F") else self.names.index(name) * self.nb
+
+    def columns(self, v, F0, P0, S0, h_inv2, one_minus_d, decay, tau):
+        """(G, g): G of shape (K², size), g of shape (K²,), K the order of the step matrix."""
+        n, m, p, nb, nl = self.n, self.m, self.p, self.nb, len(self.names)
+        F0, P0, S0 = (np.asarray(M, float) for M in (F0, P0, S0))
+        omd = one_minus_d if self.rate_bound else None
+        Z = np.zeros((n, n))
+        C0 = _gain_part(v, F0, P0, S0, decay, FAST)
+        base = step_matrix(v, F0, P0, S0, tuple(Z if k in self.names else None for k in "PQRS"), np.zeros((m, p)),
+                           h_inv2, 0.0, omd, decay, tau, FAST, C0)
+        # one stacked evaluation along every LK coordinate and γ² (the last point), one along F's
+        lk = {k: np.zeros((nl * nb + 1, n, n)) for k in self.names}
+        for t, k in enumerate(self.names):
+            lk[k][t * nb:(t + 1) * nb] = self.E
+        g2 = np.zeros((nl * nb + 1, 1, 1))
+        g2[-1] = 1.0
+        Mx = step_matrix(v, F0, P0, S0, tuple(_stack(lk[k]) if k in lk else None for k in "PQRS"),
+                         _stack(np.zeros((1, m, p))), h_inv2, _stack(g2), omd, decay, tau, STACKED, C0)
+        EF = np.zeros((m * p, m, p))
+        for k in range(m * p):
+            EF[k, k % m, k // m] = 1.0  # column-major vec(F)
+        zs = _stack(np.zeros((1, n, n)))
+        Mf = step_matrix(v, F0, P0, S0, tuple(zs if k in self.names else None for k in "PQRS"), _stack(EF), h_inv2,
+                         _stack(np.zeros((1, 1, 1))), omd, decay, tau, STACKED, C0)
+        D = np.concatenate([np.asarray(Mx), np.asarray(Mf)]) - base
+        return D.transpose(0, 2, 1).reshape(D.shape[0], -1).T, base.T.reshape(-1)
+
+    def unpack(self, x):
+        """The point (dict P, Q, R, S, gamma2, F) of the coordinates x."""
+        out = {k: np.tensordot(x[self.offset(k):self.offset(k) + self.nb], self.E, 1) for k in self.names}
+        out.setdefault("Q", None)
+        o = self.offset("F")
+        out["F"] = x[o:o + self.m * self.p].reshape((self.m, self.p), order="F")
+        out["gamma2"] = float(x[self.offset("gamma2")])
+        return out
+
+
 class LinearizedStep:
     """One step of the default method: min γ² over (P, Q, R, S, F) near (P₀, S₀, F₀).
 
     The constraint is the convex overbound of Theorem 1 (Sebe's convex overbounding / a
     convex–concave step): Ω(X, F₀) + Ω(X₀, F) − Ω(X₀, F₀) + τ a'a + b'b/τ ≺ 0, written with a Schur
-    complement. Because a'b + b'a ⪯ τ a'a + b'b/τ, any solution satisfies the true Ω(X, F) ≺ 0, and
-    the previous point (ΔX = 0, ΔF = 0) is feasible: γ never rises. Optional gain bound
-    (F'F ⪯ αI or trace F'F ≤ α) and decay-rate shift (−λP in block (1,1), eq. 29, with λ fixed).
+    complement (:func:`step_matrix`). Because a'b + b'a ⪯ τ a'a + b'b/τ, any solution satisfies the
+    true Ω(X, F) ≺ 0, and the previous point (ΔX = 0, ΔF = 0) is feasible: γ never rises. Optional
+    gain bound (F'F ⪯ αI or trace F'F ≤ α) and decay-rate shift (−λP in block (1,1), eq. 29, with λ
+    fixed).
+
+    The step matrix is affine in the unknowns, vec(M) = G x + g (:class:`_AffineMap`, from the one
+    LMI builder), so the SDP is written straight into conic form (:class:`~jaxdelay.lmi._solvers.ConicData`)
+    with the sparsity of G, and handed to Clarabel without a modelling layer: no canonicalisation, so
+    a new plant, coordinate change or linearisation point costs only the evaluation of G. The rest of
+    the solver chain (SCS, MOSEK) gets a cvxpy problem of the same data, built only when Clarabel
+    fails.
     """
 
-    def __init__(self, plant: System, rate_bound: bool, gain_bound_kind: str | None = None, decay: float | None = None,
-                 eps: float = EPS):
-        n, m, p, q, r = plant.n, plant.m, plant.p, plant.q, plant.r
-        self.plant, self.rate_bound, self.eps = plant, rate_bound, eps
-        self.F0 = cp.Parameter((m, p), name="F0")
-        self.P0 = cp.Parameter((n, n), symmetric=True, name="P0")
-        self.S0 = cp.Parameter((n, n), symmetric=True, name="S0")
-        self.h_inv2 = cp.Parameter(nonneg=True, name="h_inv2")
-        self.one_minus_d = cp.Parameter(name="one_minus_d")
-        self.tau = cp.Parameter(pos=True, name="tau")
-        self.inv_tau = cp.Parameter(pos=True, name="inv_tau")
-        self.gamma2_cap = cp.Parameter(nonneg=True, name="gamma2_cap")
-        self.C0 = [cp.Parameter((sum(block_sizes(n, q, r)),) * 2, symmetric=True, name=f"C0_{i}") for i in range(plant.n_vertices)]
-        self.F = cp.Variable((m, p), name="F")
-        self.P, self.R, self.S = sym_var(n, "P"), sym_var(n, "R"), sym_var(n, "S")
-        self.Q = sym_var(n, "Q") if rate_bound else None
-        self.gamma2 = cp.Variable(nonneg=True, name="gamma2")
-        self.alpha = cp.Parameter(nonneg=True, name="alpha") if gain_bound_kind else None
-        self.decay = decay
-        cons = positive_definite(eps, self.P, self.R, self.S, self.Q) + [self.gamma2 <= self.gamma2_cap]
-        omd = self.one_minus_d if rate_bound else None
-        dP, dS, dF = self.P - self.P0, self.S - self.S0, self.F - self.F0
-        for i in range(plant.n_vertices):
-            v = plant.vertex(i)
-            Om_x = omega_hat(v, self.F0, self.P, self.Q, self.R, self.S, self.h_inv2, self.gamma2, omd, shift=decay, ops=CVX_OPS)
-            Om_f = _gain_part(v, self.F, self.P0, self.S0, decay, CVX_OPS)
-            lin = Om_x + Om_f - self.C0[i]
-            a, b = remainder_factors(v, dP, dS, dF, n, q, r)
-            M = cp.bmat([[lin, a.T, b.T], [a, -self.inv_tau * np.eye(m), np.zeros((m, m))], [b, np.zeros((m, m)), -self.tau * np.eye(m)]])
-            cons.append(lmi_le(M, eps))
-        if gain_bound_kind == "spectral":
-            cons.append(cp.bmat([[-self.alpha * np.eye(p), self.F.T], [self.F, -np.eye(m)]]) << 0)
-        elif gain_bound_kind == "trace":
-            cons.append(cp.sum_squares(self.F) <= self.alpha)
-        obj = self.gamma2
-        self.problem = cp.Problem(cp.Minimize(obj), cons)
-        assert self.problem.is_dcp(dpp=True)
+    def __init__(self, plant: System, rate_bound: bool, gain_bound_kind: str | None = None, eps: float = EPS):
+        self.dims = (plant.n, plant.m, plant.p, plant.q, plant.r, plant.n_vertices)
+        self.rate_bound, self.gain_bound_kind, self.eps = rate_bound, gain_bound_kind, eps
+        self.map = _AffineMap(plant.n, plant.m, plant.p, rate_bound)
+        self.point = None
 
-    def set(self, F0, P0, S0, h_max, d, tau, gamma2_cap=1e12, alpha=None):
-        n, q, r = self.plant.n, self.plant.q, self.plant.r
-        self.F0.value = np.asarray(F0, float)
-        self.P0.value = 0.5 * (P0 + P0.T)
-        self.S0.value = 0.5 * (S0 + S0.T)
-        self.h_inv2.value = 1.0 / (h_max * h_max)
-        self.one_minus_d.value = 1.0 - (d or 0.0)
-        self.tau.value = tau
-        self.inv_tau.value = 1.0 / tau
-        self.gamma2_cap.value = gamma2_cap
-        if self.alpha is not None:
-            self.alpha.value = alpha
-        for i in range(self.plant.n_vertices):
-            C = _gain_part(self.plant.vertex(i), self.F0.value, self.P0.value, self.S0.value, self.decay, NUMPY)
-            self.C0[i].value = 0.5 * (C + C.T)
+    def set(self, plant, F0, P0, S0, h_max, d, tau, gamma2_cap=1e12, alpha=None, decay=None):
+        """Load the plant (in the coordinates of the step) and the linearisation point."""
+        P0, S0 = 0.5 * (P0 + P0.T), 0.5 * (S0 + S0.T)
+        self.G = [self.map.columns(plant.vertex(i), F0, P0, S0, 1.0 / (h_max * h_max), 1.0 - (d or 0.0), decay, tau)
+                  for i in range(plant.n_vertices)]
+        self.gamma2_cap, self.alpha = gamma2_cap, alpha
+        self.point = None
+
+    def data(self):
+        """The SDP as :class:`ConicData`: P, R, S, (Q) ⪰ εI; 0 ≤ γ² ≤ cap; −M_i ⪰ εI at every vertex;
+        the gain bound."""
+        mp, eps = self.map, self.eps
+        k, n, m, p = mp.size, mp.n, mp.m, mp.p
+        rows_A, b, cones = [], [], []
+        rn, sn = _svec(n)
+        for name in mp.names:  # V − εI ⪰ 0: s = svec(V) − ε svec(I) = b − A x
+            rows_A.append(sp.csr_matrix((-sn, (np.arange(len(sn)), mp.offset(name) + np.arange(len(sn)))), (len(sn), k)))
+            b.append(-eps * np.eye(n).reshape(-1, order="F")[rn] * sn)
+            cones.append(("psd", n))
+        og = mp.offset("gamma2")
+        rows_A.append(sp.csr_matrix(([-1.0, 1.0], ([0, 1], [og, og])), (2, k)))
+        b.append(np.array([0.0, self.gamma2_cap]))
+        cones.append(("nonneg", 2))
+        for G, g in self.G:  # −(G x + g) − εI ⪰ 0
+            K = int(round(math.sqrt(len(g))))
+            rK, sK = _svec(K)
+            rows_A.append(sp.csr_matrix(G[rK] * sK[:, None]))
+            b.append(-(g[rK] + eps * np.eye(K).reshape(-1, order="F")[rK]) * sK)
+            cones.append(("psd", K))
+        of = mp.offset("F")
+        if self.gain_bound_kind == "spectral":  # [[αI, F'], [F, I]] ⪰ 0
+            rB, sB = _svec(p + m)
+            pos = {int(r): t for t, r in enumerate(rB)}
+            rr = [pos[c + (p + a) * (p + m)] for c in range(p) for a in range(m)]
+            cc = [of + a + c * m for c in range(p) for a in range(m)]
+            rows_A.append(sp.csr_matrix((-math.sqrt(2.0) * np.ones(len(rr)), (rr, cc)), (len(rB), k)))
+            b.append(np.diag(np.r_[self.alpha * np.ones(p), np.ones(m)]).reshape(-1, order="F")[rB] * sB)
+            cones.append(("psd", p + m))
+        elif self.gain_bound_kind == "trace":  # ‖vec F‖ ≤ √α
+            rows_A.append(sp.csr_matrix((-np.ones(m * p), (1 + np.arange(m * p), of + np.arange(m * p))), (1 + m * p, k)))
+            b.append(np.r_[math.sqrt(self.alpha), np.zeros(m * p)])
+            cones.append(("soc", 1 + m * p))
+        c = np.zeros(k)
+        c[og] = 1.0
+        return _solvers.ConicData(c, sp.vstack(rows_A).tocsc(), np.concatenate(b), cones)
+
+    def _cvxpy_problem(self, data):
+        """The same SDP as a cvxpy problem (for the solvers after Clarabel): each cone block is b − A x."""
+        x = cp.Variable(data.A.shape[1], name="x")
+        cons, start = [], 0
+        for kind, k in data.cones:
+            size = k * (k + 1) // 2 if kind == "psd" else k
+            expr = data.b[start:start + size] - data.A[start:start + size] @ x
+            if kind == "psd":
+                rk, sk = _svec(k)
+                unscale = sp.csr_matrix((1.0 / sk, (rk, np.arange(size))), (k * k, size))
+                M = cp.reshape(unscale @ expr, (k, k), order="F")  # upper triangle; mirror it
+                cons.append(M + M.T - cp.diag(cp.diag(M)) >> 0)
+            elif kind == "nonneg":
+                cons.append(expr >= 0)
+            else:
+                cons.append(cp.SOC(expr[0], expr[1:]))
+            start += size
+        return cp.Problem(cp.Minimize(data.c @ x), cons), (lambda: None if x.value is None else np.asarray(x.value, float))
+
+    def solve(self, chain=None):
+        """Solve the loaded step. Returns (status, attempts); the point is then in :meth:`values`."""
+        data = self.data()
+        status, attempts, x = _solvers.solve_data(data, chain, lambda: self._cvxpy_problem(data))
+        self.point = None if x is None or not np.all(np.isfinite(x)) else self.map.unpack(x)
+        return status, attempts
 
     def values(self):
-        val = lambda x: None if x is None or x.value is None else np.array(x.value, float)
-        return {"F": val(self.F), "P": val(self.P), "Q": val(self.Q), "R": val(self.R), "S": val(self.S),
-                "gamma2": None if self.gamma2.value is None else float(self.gamma2.value)}
+        if self.point is None:
+            return {"F": None, "P": None, "Q": None, "R": None, "S": None, "gamma2": None}
+        return dict(self.point)
 
 
 def _gain_part(v, F, P0, S0, decay, ops):
