@@ -280,7 +280,7 @@ def _ray_search(system, plant, dof, h_max, d, cond, candidates, opts: DesignOpti
     return out
 
 
-def _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, decay, count):
+def _finish(system, plant, F, vals, dof, h_max, d, cond, count):
     """The end point's best verified certificate: its own matrices, or a last fixed-controller analysis.
 
     The analysis (:func:`jaxdelay.lmi.analysis.solve_fixed_gain`, what ``analyze`` runs) always
@@ -288,7 +288,7 @@ def _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, decay, count):
     of that gain agrees. Returns (certificate or None, γ of the analysis or None).
     """
     ctrl = _ctrl(system, F, dof)
-    cert, report, reasons = certify_values(system, ctrl, vals, h_max, d, None, cond, {"method": "default"})
+    cert, _, _ = certify_values(system, ctrl, vals, h_max, d, None, cond, {"method": "default"})
     out = solve_fixed_gain(system, plant, F, ctrl, h_max, d, None, cond)
     count += out.count
     c2 = out.cert
@@ -313,8 +313,8 @@ def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, cond,
         return out
     best = _probe_starts(plant, starts, h_max, d, budget, steps, out)
     out["origin"] = best["origin"]
-    cert, hist, info, g_an = _continue_and_polish(system, plant, dof, best, len(starts), h_max, d, gamma, cond, budget,
-                                                  steps, out)
+    cert, hist, info, g_an = _continue_and_polish(system, plant, dof, best, len(starts), h_max, d, cond, budget, steps,
+                                                  out)
     cbest = min([x for x in (cert, best["c0"]) if x is not None], key=lambda x: x.gamma)
     out["cert"] = cbest
     out["history"] = hist + ([cbest.gamma] if cbest.gamma < hist[-1] else [])
@@ -349,7 +349,7 @@ def _probe_starts(plant, starts, h_max, d, budget, steps, out) -> dict:
     return min(probes, key=lambda p: p["hist"][-1])
 
 
-def _continue_and_polish(system, plant, dof, best, n, h_max, d, gamma, cond, budget, steps, out):
+def _continue_and_polish(system, plant, dof, best, n, h_max, d, cond, budget, steps, out):
     """Continue the best probe to the budget and polish its end point (see :func:`_descend_starts`).
     Returns (certificate of the last polish or None, γ history, the descent's stop info, γ of the analysis)."""
     progress = steps.progress
@@ -364,7 +364,7 @@ def _continue_and_polish(system, plant, dof, best, n, h_max, d, gamma, cond, bud
                                           info)
             _tally(out, lg, ns, best["idx"])
             hist = hist + h2
-        cert, g_an = _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, steps.decay, out["solves"])
+        cert, g_an = _finish(system, plant, F, vals, dof, h_max, d, cond, out["solves"])
         if cert is None or cert.gamma >= hist[-1] * (1 - 10 * RTOL_WINDOW) or info["stop"] == "target" \
                 or out["iterations"] >= budget or rnd == POLISH_ROUNDS:
             break
