@@ -113,25 +113,10 @@ def design(system: System, h_max: float, d: float | None = None, *, controller: 
     condition : None (the paper's) or another registered condition (``"wirtinger"``,
         ``"bessel-legendre-N"``): the paper's design warm-starts a verified descent under it
         (:mod:`._condition_descent`).
-    options : a :class:`DesignOptions` with every search option below (then leave those keywords
-        out); or give them as keywords:
-    method : ``"default"`` (screened starts + monotone convex-overbounding descent) or ``"paper"``
-        (Algorithm 1, see :func:`jaxdelay.synthesis.algorithm1`).
-    max_iter : descent iterations in all (default 60; Algorithm 1: k_max, default 3000).
-    gain_bound, gain_bound_kind : optional F'F < αI (``"spectral"``) or trace(F'F) < α (``"trace"``).
-    decay : optional decay rate σ ≥ 0: the (1,1) block gets +σP during the design (eq. 29's shift);
-        the certificate itself is of the unshifted condition.
-    progress : callable receiving dicts with ``iteration, gamma, lambda, phase``.
-    warm_start : default method: a previous DesignResult or Certificate (its gain is tried first).
-    seed, starts : default method: the screen's seed, and how many certified starts are probed.
-    explore : default method: when False and the warm start certifies here, descend from it only
-        (no screen, no continuation): what sweeps along h_max want.
-    dynamics : default method, DOF only: also run the dynamics-started design (a fixed-order
-        controller minimising the largest constant-delay H∞ norm, :func:`jaxdelay.norm_design`,
-        certified by a balanced fixed-controller SDP, then the descent) and return the better of it
-        and the SOF-started design, with both γ in ``extra``. Off by default: it costs minutes (JAX
-        compilation and thousands of norm evaluations), and on the paper's examples its controllers
-        have not yet been certified (see the issue-10 note).
+    options : a :class:`DesignOptions`; or its fields as keywords (``method``, ``max_iter``,
+        ``gain_bound``, ``gain_bound_kind``, ``decay``, ``progress``; default method only:
+        ``warm_start``, ``seed``, ``starts``, ``explore``, ``dynamics``), described there. Each
+        method refuses the options it would ignore.
 
     Returns
     -------

@@ -27,9 +27,11 @@ class DesignOptions:
     ----------
     method : ``"default"`` (screened starts + monotone convex-overbounding descent) or ``"paper"``
         (Algorithm 1, :func:`jaxdelay.synthesis.algorithm1`).
-    max_iter : descent iterations in all (default 60, DOF: half for its SOF stage); Algorithm 1: k_max.
+    max_iter : descent iterations in all (default 60, DOF: half for its SOF stage); Algorithm 1: k_max
+        (default 3000).
     gain_bound, gain_bound_kind : optional F'F < αI (``"spectral"``) or trace(F'F) < α (``"trace"``).
-    decay : optional decay rate σ ≥ 0 (the (1,1) block gets +σP during the design).
+    decay : optional decay rate σ ≥ 0: the (1,1) block gets +σP during the design (eq. 29's shift);
+        the certificate itself is of the unshifted condition.
     progress : callable receiving dicts with ``iteration, gamma, lambda, phase``.
 
     Default method only (``method="paper"`` refuses values other than these defaults):
@@ -37,7 +39,12 @@ class DesignOptions:
     warm_start : a previous DesignResult or Certificate (its gain is tried first).
     seed, starts : the random screen's seed and how many certified starts are probed.
     explore : False descends from a certifying warm start only (no screen, no continuation).
-    dynamics : DOF only: also run the dynamics-started design (see :func:`design`).
+    dynamics : DOF only: also run the dynamics-started design (a fixed-order controller minimising
+        the largest constant-delay H∞ norm, :func:`jaxdelay.norm_design`, certified by a balanced
+        fixed-controller SDP, then the descent) and return the better of it and the SOF-started
+        design, with both γ in ``extra``. Off by default: it costs minutes (JAX compilation and
+        thousands of norm evaluations), and on the paper's examples its controllers have not yet
+        been certified (see the issue-10 note).
 
     Examples
     --------
