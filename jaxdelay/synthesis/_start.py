@@ -49,19 +49,13 @@ def search_start(plant: System, h_max: float, *, keep: int = 4, seed: int = 0, a
 
     1024 random gains (log-uniform magnitudes from 10⁻² to 10^4.5, plus perturbations of ``around``)
     are screened for stability of every vertex loop at every constant delay in [0, h_max] (delay
-    margins); 64 of the
-    stable ones are scored by their largest constant-delay H∞ norm (a lower bound on any γ they could
-    certify); ``refine`` rounds resample around the best (a crude batched cross-entropy step).
+    margins); 64 of the stable ones are scored by their largest constant-delay H∞ norm (a lower bound
+    on any γ they could certify); ``refine`` rounds resample around the best (a crude batched
+    cross-entropy step).
     """
     rng = np.random.default_rng(seed)
-    m, p = plant.m, plant.p
-    F = random_gains(m, p, BATCH, rng)
-    if around is not None:
-        a = np.asarray(around, float)
-        F[: BATCH // 4] = a[None] * (1 + 0.3 * rng.standard_normal((BATCH // 4, m, p)))
-        F[0] = a
-    ab = _stable(plant, F, h_max)
-    stable = np.flatnonzero(ab < 0)
+    F = _draw(plant.m, plant.p, rng, around)
+    stable = np.flatnonzero(_stable(plant, F, h_max) < 0)
     if len(stable) == 0:
         return []
     pick = stable if len(stable) <= HINF_BATCH else rng.choice(stable, HINF_BATCH, replace=False)
@@ -69,7 +63,24 @@ def search_start(plant: System, h_max: float, *, keep: int = 4, seed: int = 0, a
         pick[0] = 0
     Fs = F[pick]
     g = _score(plant, _pad(Fs, HINF_BATCH), h_max)[: len(Fs)]
-    for r in range(refine):
+    Fs, g = _resample(plant, h_max, Fs, g, rng, refine)
+    return _best_spread(Fs, g, keep)
+
+
+def _draw(m, p, rng, around):
+    """``BATCH`` random gains; with ``around``, a quarter of them perturb it (and the first is it)."""
+    F = random_gains(m, p, BATCH, rng)
+    if around is not None:
+        a = np.asarray(around, float)
+        F[: BATCH // 4] = a[None] * (1 + 0.3 * rng.standard_normal((BATCH // 4, m, p)))
+        F[0] = a
+    return F
+
+
+def _resample(plant: System, h_max, Fs, g, rng, rounds: int):
+    """``rounds`` times: ``HINF_BATCH`` perturbations of the 8 best gains, scored and appended."""
+    m, p = plant.m, plant.p
+    for r in range(rounds):
         order = np.argsort(g)[:8]
         elite = Fs[order][np.isfinite(g[order])]
         if len(elite) == 0:
@@ -78,8 +89,13 @@ def search_start(plant: System, h_max: float, *, keep: int = 4, seed: int = 0, a
         new = elite[rng.integers(0, len(elite), HINF_BATCH)] * (1 + spread * rng.standard_normal((HINF_BATCH, m, p)))
         gn = _score(plant, new, h_max)
         Fs, g = np.concatenate([Fs, new]), np.concatenate([g, gn])
-    # best per magnitude band first (small, moderate, high gain: the problem has several local optima
-    # and the lowest screening bound often sits at a high gain the LMI cannot certify as closely)
+    return Fs, g
+
+
+def _best_spread(Fs, g, keep: int):
+    """The best gain of each magnitude band (small, moderate, high gain: the problem has several local
+    optima and the lowest screening bound often sits at a high gain the LMI cannot certify as closely),
+    then the next best distinct ones, up to ``keep``; (bound, F), best first."""
     out = []
     mags = np.log10(np.linalg.norm(Fs.reshape(len(Fs), -1), axis=1) + 1e-300)
     for lo_, hi_ in ((-np.inf, 0.5), (0.5, 2.0), (2.0, np.inf)):
