@@ -121,38 +121,18 @@ def _axis_count(value) -> int:
     return 1
 
 
+_HOW = ("give a list like [0.1, 0.2] or a range like {start = 0.1, stop = 1.0, num = 10} "
+        "(or step = 0.1 instead of num)")
+
+
 def _axis(value, source: str, field: str, *, positive: bool) -> tuple[float, ...]:
-    how = (f"give a list like [0.1, 0.2] or a range like {{start = 0.1, stop = 1.0, num = 10}} "
-           f"(or step = 0.1 instead of num)")
+    """A grid axis from a range table, a list or one number: distinct, finite values (> 0 when
+    ``positive``, else ≥ 0), rounded to 12 digits and sorted."""
     if isinstance(value, dict):
-        unknown = set(value) - {"start", "stop", "num", "step"}
-        if unknown:
-            raise InputError(f"unknown key {sorted(unknown)[0]!r} in the range; {how}", source, field)
-        for k in ("start", "stop"):
-            if k not in value:
-                raise InputError(f"a range needs {k}; {how}", source, field)
-            if not _is_num(value[k]):
-                raise InputError(f"{k} must be a number, got {value[k]!r}", source, f"{field}.{k}")
-        start, stop = float(value["start"]), float(value["stop"])
-        if ("num" in value) == ("step" in value):
-            raise InputError(f"a range needs exactly one of num and step; {how}", source, field)
-        if "num" in value:
-            num = value["num"]
-            if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-                raise InputError(f"num must be an integer >= 1, got {num!r}", source, f"{field}.num")
-            vals = np.linspace(start, stop, num)
-        else:
-            step = value["step"]
-            if not _is_num(step) or float(step) <= 0:
-                raise InputError(f"step must be a number > 0, got {step!r}", source, f"{field}.step")
-            if stop < start:
-                raise InputError(f"stop ({stop}) is below start ({start})", source, field)
-            num = int(math.floor((stop - start) / float(step) + 1e-9)) + 1
-            vals = start + float(step) * np.arange(num)
-        vals = [float(v) for v in vals]
+        vals = _range(value, source, field)
     elif isinstance(value, list):
         if not value:
-            raise InputError(f"is empty; {how}", source, field)
+            raise InputError(f"is empty; {_HOW}", source, field)
         for v in value:
             if not _is_num(v):
                 raise InputError(f"entries must be numbers, got {v!r}", source, field)
@@ -160,7 +140,7 @@ def _axis(value, source: str, field: str, *, positive: bool) -> tuple[float, ...
     elif _is_num(value):
         vals = [float(value)]
     else:
-        raise InputError(f"must be a list of numbers or a range, got {value!r}; {how}", source, field)
+        raise InputError(f"must be a list of numbers or a range, got {value!r}; {_HOW}", source, field)
     vals = [_round(v) for v in vals]
     for v in vals:
         if not math.isfinite(v) or (positive and v <= 0) or (not positive and v < 0):
@@ -170,6 +150,35 @@ def _axis(value, source: str, field: str, *, positive: bool) -> tuple[float, ...
     return tuple(sorted(vals))
 
 
+def _range(value: dict, source: str, field: str) -> list[float]:
+    """The values of a range table ``{start, stop, num}`` (linspace) or ``{start, stop, step}``."""
+    unknown = set(value) - {"start", "stop", "num", "step"}
+    if unknown:
+        raise InputError(f"unknown key {sorted(unknown)[0]!r} in the range; {_HOW}", source, field)
+    for k in ("start", "stop"):
+        if k not in value:
+            raise InputError(f"a range needs {k}; {_HOW}", source, field)
+        if not _is_num(value[k]):
+            raise InputError(f"{k} must be a number, got {value[k]!r}", source, f"{field}.{k}")
+    start, stop = float(value["start"]), float(value["stop"])
+    if ("num" in value) == ("step" in value):
+        raise InputError(f"a range needs exactly one of num and step; {_HOW}", source, field)
+    if "num" in value:
+        num = value["num"]
+        if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+            raise InputError(f"num must be an integer >= 1, got {num!r}", source, f"{field}.num")
+        vals = np.linspace(start, stop, num)
+    else:
+        step = value["step"]
+        if not _is_num(step) or float(step) <= 0:
+            raise InputError(f"step must be a number > 0, got {step!r}", source, f"{field}.step")
+        if stop < start:
+            raise InputError(f"stop ({stop}) is below start ({start})", source, field)
+        num = int(math.floor((stop - start) / float(step) + 1e-9)) + 1
+        vals = start + float(step) * np.arange(num)
+    return [float(v) for v in vals]
+
+
 def _is_num(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))
 
@@ -177,20 +186,7 @@ def _is_num(v) -> bool:
 def _gain(value, spec_path: Path, source: str, system: System, controller: ControllerKind, nc: int | None):
     """An F array (SOF) or a DOF dict, from a matrix literal, a table, or a certificate file."""
     if isinstance(value, str):
-        from ..certificate import load_certificate
-        p = Path(value)
-        if not p.is_absolute():
-            p = spec_path.parent / p
-        try:
-            cert = load_certificate(str(p))
-        except InputError as e:  # name the spec and its field too, not only the certificate file
-            raise InputError(f"{e}", source, "gain") from None
-        value = {k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in cert.controller.items()}
-        kind = value.get("kind")
-        if kind != controller:
-            raise InputError(f"the certificate {str(p)!r} holds a {kind} controller but controller = {controller.value!r}", source, "gain")
-        if kind == "sof":
-            value = value["F"]
+        value = _gain_of_certificate(value, spec_path, source, controller)
     if controller == "sof":
         F = as_matrix(value, source, "gain")
         err = gain_shape_error(F, system.m, system.p, "gain")
@@ -200,6 +196,31 @@ def _gain(value, spec_path: Path, source: str, system: System, controller: Contr
     if not isinstance(value, dict):
         raise InputError("for controller = \"dof\" the gain is a table {Ac = .., Bc = .., Cc = .., Dc = ..} "
                          "or a certificate file", source, "gain")
+    return _dof_gain(value, source, system, nc)
+
+
+def _gain_of_certificate(path: str, spec_path: Path, source: str, controller: ControllerKind):
+    """The controller of a certificate file (relative to the spec): F for SOF, the DOF dict otherwise."""
+    from ..certificate import load_certificate
+
+    p = Path(path)
+    if not p.is_absolute():
+        p = spec_path.parent / p
+    try:
+        cert = load_certificate(str(p))
+    except InputError as e:  # name the spec and its field too, not only the certificate file
+        raise InputError(f"{e}", source, "gain") from None
+    value = {k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in cert.controller.items()}
+    kind = value.get("kind")
+    if kind != controller:
+        raise InputError(f"the certificate {str(p)!r} holds a {kind} controller but controller = {controller.value!r}", source, "gain")
+    return value["F"] if kind == "sof" else value
+
+
+def _dof_gain(value: dict, source: str, system: System, nc: int | None) -> dict:
+    """The DOF gain table {Ac, Bc, Cc, Dc}, checked against the plant and ``nc``."""
+    from .._system import dof_to_Fbar
+
     parts = {}
     for k in ("Ac", "Bc", "Cc", "Dc"):
         if k not in value:
@@ -208,7 +229,6 @@ def _gain(value, spec_path: Path, source: str, system: System, controller: Contr
     k_nc = parts["Ac"].shape[0]
     if nc is not None and k_nc != nc:
         raise InputError(f"Ac is {k_nc}×{parts['Ac'].shape[1]} but nc = {nc}", source, "gain.Ac")
-    from .._system import dof_to_Fbar
     try:
         Fbar = dof_to_Fbar(parts["Ac"], parts["Bc"], parts["Cc"], parts["Dc"])
     except ValueError:
