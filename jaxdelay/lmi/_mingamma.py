@@ -94,76 +94,97 @@ def refine_min_gamma(system, plant, F, ctrl, h_max, d, cond, best, g_solver, *, 
     upper end is then searched from ``g_solver`` upwards by factors of 1 + 10⁻²ᵏ… and 2).
     Returns (certificate or None, report or None, attempts, note).
     """
-    from .analysis import balancing_transform, back_transform, certify_values, transform_system
-
     if g_solver is None or not math.isfinite(g_solver) or g_solver <= 0:
         return best, None, [], None
-    P = None if best is None else np.asarray(best.P, float)
-    if P is not None and P.shape[0] > plant.n:
-        P = P[:plant.n, :plant.n]  # augmented-state P (Wirtinger, Bessel–Legendre: [x; ∫x]): its x(t) block
-    T = balancing_transform(P) if P is not None else None
-    pl = plant if T is None else transform_system(plant, T)
-    prob = _problem(pl, cond, eps)
-    attempts, report, n = [], None, 0
+    run = _Refinement(system, plant, F, ctrl, h_max, d, cond, best, chain, eps, max_sdps)
     lo, hi = g_solver, None if best is None else best.gamma
+    if hi is None:
+        lo, hi = run.upper_end(g_solver, rtol)
+        if hi is None:
+            return None, None, run.attempts, f"no verified point from {run.n} margin SDPs up to γ = {lo:.6g}"
+    lo, hi = run.bisect(lo, hi, rtol)
+    lo, hi, probe = run.below(lo, hi, rtol, g_solver)
+    gap = f"relative gap {hi / lo - 1:.2g}" if lo > 0 else "no lower end found"
+    note = (f"γ refined by bisection with {run.n} margin SDP(s): certified {hi:.6g}, lower end {lo:.6g} "
+            f"({gap}, tolerance {rtol:g}){probe}")
+    return run.best, run.report, run.attempts, note
 
-    def at(g):
-        nonlocal n
-        n += 1
-        status, att, vals, s = prob.solve(F, h_max, d, g, chain)
-        attempts.extend(att)
+
+class _Refinement:
+    """The margin SDPs of one :func:`refine_min_gamma`, in the balanced coordinates of the best
+    certificate's P: the best verified certificate and its report so far, the solver attempts, and
+    the SDP count ``n`` against the budget ``max_sdps``."""
+
+    def __init__(self, system, plant, F, ctrl, h_max, d, cond, best, chain, eps, max_sdps):
+        from .analysis import balancing_transform, transform_system
+
+        P = None if best is None else np.asarray(best.P, float)
+        if P is not None and P.shape[0] > plant.n:
+            P = P[:plant.n, :plant.n]  # augmented-state P (Wirtinger, Bessel–Legendre: [x; ∫x]): its x(t) block
+        self.T = balancing_transform(P) if P is not None else None
+        self.prob = _problem(plant if self.T is None else transform_system(plant, self.T), cond, eps)
+        self.system, self.F, self.ctrl, self.h_max, self.d, self.cond, self.chain = system, F, ctrl, h_max, d, cond, chain
+        self.best, self.report, self.attempts, self.n, self.max_sdps = best, None, [], 0, max_sdps
+
+    def at(self, g):
+        """One margin SDP at γ = g, verified: (certificate, report) or (None, None); a certificate
+        becomes the best one."""
+        from .analysis import back_transform, certify_values
+
+        self.n += 1
+        status, att, vals, s = self.prob.solve(self.F, self.h_max, self.d, g, self.chain)
+        self.attempts.extend(att)
         if s is None or s <= 0 or any(v is None for v in vals.values()):
             return None, None
-        vals = vals if T is None else back_transform(vals, T)
-        c, rep, _ = certify_values(system, ctrl, {**vals, "gamma2": g * g}, h_max, d, g, cond,
+        vals = vals if self.T is None else back_transform(vals, self.T)
+        c, rep, _ = certify_values(self.system, self.ctrl, {**vals, "gamma2": g * g}, self.h_max, self.d, g, self.cond,
                                    {"solver": att[-1].solver if att else None, "status": status, "refined": "margin SDP"})
+        if c is not None:
+            self.best, self.report = c, rep
         return c, rep
 
-    if hi is None:  # find a verified upper end
+    def upper_end(self, g_solver, rtol):
+        """(lo, hi): the first verified γ of g_solver·(1 + 10 rtol, 1.01, 1.1, 2) as hi (None if none),
+        the last that gave no point (or g_solver) as lo."""
+        lo = g_solver
         for f in (1 + 10 * rtol, 1.01, 1.1, 2.0):
-            if n >= max_sdps:
+            if self.n >= self.max_sdps:
                 break
-            c, rep = at(g_solver * f)
+            c, _ = self.at(g_solver * f)
             if c is not None:
-                best, report, hi = c, rep, c.gamma
-                break
+                return lo, c.gamma
             lo = g_solver * f
-        if hi is None:
-            return None, None, attempts, f"no verified point from {n} margin SDPs up to γ = {lo:.6g}"
-    def bisect(lo, hi):
-        nonlocal best, report
-        while hi > lo * (1 + rtol) and n < max_sdps:
+        return lo, None
+
+    def bisect(self, lo, hi, rtol):
+        """Geometric bisection of [lo, hi] to ``hi ≤ lo·(1 + rtol)`` or the budget."""
+        while hi > lo * (1 + rtol) and self.n < self.max_sdps:
             mid = math.sqrt(lo * hi)
-            c, rep = at(mid)
+            c, _ = self.at(mid)
             if c is not None:
-                best, report, hi = c, rep, c.gamma
+                hi = c.gamma
             else:
                 lo = mid
         return lo, hi
 
-    lo, hi = bisect(lo, hi)
-    probe = ""
-    # The solver's optimum is an estimate, not a lower end: on badly scaled plants it lands above
-    # γ values a margin SDP certifies (issue 15: optimum 0.5576, γ = 0.54 certifies). One probe
-    # below it decides whether to search downwards; widening steps then a bisection follow.
-    max_sdps += DOWN_SDPS
-    g = lo / (1 + DOWN_PROBE)
-    c, rep = at(g)
-    if c is None:
-        probe = f"; a probe at {g:.6g} below the lower end found no point"
-    else:
-        best, report, hi = c, rep, c.gamma
-        step = DOWN_STEP
-        while n < max_sdps:
+    def below(self, lo, hi, rtol, g_solver):
+        """The search below the bracket: (lo, hi, the note's clause).
+
+        The solver's optimum is an estimate, not a lower end: on badly scaled plants it lands above
+        γ values a margin SDP certifies (issue 15: optimum 0.5576, γ = 0.54 certifies). One probe
+        below it decides whether to search downwards; widening steps then a bisection follow."""
+        self.max_sdps += DOWN_SDPS
+        g = lo / (1 + DOWN_PROBE)
+        c, _ = self.at(g)
+        if c is None:
+            return lo, hi, f"; a probe at {g:.6g} below the lower end found no point"
+        hi, step = c.gamma, DOWN_STEP
+        while self.n < self.max_sdps:
             g, step = hi * (1 - step), min(2 * step, 0.5)  # widening steps: 3 %, 6 %, 12 %, ...
-            c, rep = at(g)
+            c, _ = self.at(g)
             if c is None:
                 break
-            best, report, hi = c, rep, c.gamma
+            hi = c.gamma
         lo = g if c is None else 0.0
-        lo, hi = bisect(lo, hi) if lo > 0 else (lo, hi)
-        probe = f"; the solver's optimum {g_solver:.6g} was not a lower end (searched below it)"
-    gap = f"relative gap {hi / lo - 1:.2g}" if lo > 0 else "no lower end found"
-    note = (f"γ refined by bisection with {n} margin SDP(s): certified {hi:.6g}, lower end {lo:.6g} "
-            f"({gap}, tolerance {rtol:g}){probe}")
-    return best, report, attempts, note
+        lo, hi = self.bisect(lo, hi, rtol) if lo > 0 else (lo, hi)
+        return lo, hi, f"; the solver's optimum {g_solver:.6g} was not a lower end (searched below it)"
