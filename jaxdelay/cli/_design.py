@@ -58,11 +58,33 @@ def command(system, h_max, d, controller, nc, gamma, largest_hmax, method, max_i
     goes to stderr. Exit 0 when certified, 1 when not.
     """
     from .._system import load_system
-    from ..errors import InputError
-    from ..synthesis import DesignOptions, design, design_max_h
 
     out_p = check_writable(out)
     sys_ = load_system(system)
+    nc = _order(sys_, controller, nc, max_iter)
+    if objective == "norm":
+        return _norm_command(sys_, h_max, controller, nc, out, as_json)
+    kw = _problem(controller, nc, d, condition, dynamics, method=method, max_iter=max_iter, gain_bound=gain_bound,
+                  gain_bound_kind=gain_bound_kind, decay=decay, progress=_progress(not quiet))
+    r = _run(sys_, h_max, d, gamma, largest_hmax, kw)
+    payload = r.to_dict()
+    text = _certified_text(r, sys_, payload, no_sim_bound) if r.certified else (
+        f"NOT CERTIFIED ({r.status}, {r.iterations} iterations, {r.wall_time:.1f} s)"
+        + "".join(f"\n  reason: {x}" for x in r.reasons))
+    text += _record_text(r, nc)
+    text += write_out(r.certificate if r.certified else None, out_p, payload)
+    if as_json:
+        payload["log"] = r.log
+        emit_json(payload)
+    else:
+        click.echo(text)
+    return 0 if r.certified else 1
+
+
+def _order(sys_, controller, nc, max_iter):
+    """The DOF order (default: the plant order n; refused for SOF), with ``--max-iter`` checked."""
+    from ..errors import InputError
+
     if controller == "dof":
         nc = sys_.n if nc is None else nc
         if nc < 1:
@@ -71,45 +93,61 @@ def command(system, h_max, d, controller, nc, gamma, largest_hmax, method, max_i
         raise InputError("--nc is only for --controller dof", field="--nc")
     if max_iter is not None and max_iter < 1:
         raise InputError(f"must be >= 1, got {max_iter}", field="--max-iter")
-    if objective == "norm":
-        return _norm_command(sys_, h_max, controller, nc, out, as_json)
+    return nc
+
+
+def _problem(controller, nc, d, condition, dynamics, **options) -> dict:
+    """The keywords of ``design`` / ``design_max_h`` besides (h_max, d, γ): controller, order, the
+    :class:`DesignOptions` and the condition (checked here, so a bad name fails before any solve)."""
+    from ..errors import InputError
+    from ..synthesis import DesignOptions
+
     if dynamics and controller != "dof":
         raise InputError("--dynamics is for --controller dof", field="--dynamics")
-    options = DesignOptions(method=method, max_iter=max_iter, gain_bound=gain_bound, gain_bound_kind=gain_bound_kind,
-                            decay=decay, progress=_progress(not quiet), dynamics=bool(dynamics))
-    kw = dict(controller=controller, nc=nc, options=options)
+    kw = dict(controller=controller, nc=nc, options=DesignOptions(dynamics=bool(dynamics), **options))
     if condition is not None:
         from ..lmi.conditions import get_condition
         get_condition(condition, dof=controller == "dof", d=d, field="--condition")
         kw["condition"] = condition
+    return kw
+
+
+def _run(sys_, h_max, d, gamma, largest_hmax, kw):
+    """The design at h_max, or with ``--largest-hmax`` the largest h_max certified at γ."""
+    from ..errors import InputError
+    from ..synthesis import design, design_max_h
+
     if largest_hmax:
         if gamma is None:
             raise InputError("--largest-hmax needs --gamma", field="--largest-hmax")
-        r = design_max_h(sys_, gamma, d, h_start=h_max, **kw)
-    else:
-        if h_max is None:
-            raise InputError("is required (or use --gamma G --largest-hmax)", field="--hmax")
-        r = design(sys_, h_max, d, gamma=gamma, **kw)
-    payload = r.to_dict()
-    cert = r.certificate if r.certified else None
-    if r.certified:
-        where = f"h_max = {r.h_max:.6g}" + ("" if r.d is None else f", d = {r.d:g}")
-        text = (f"CERTIFIED: γ = {r.gamma:.6g} at {where} ({r.condition}, {r.controller['kind'].upper()}, method {r.method}, "
-                f"{r.iterations} iterations, {r.wall_time:.1f} s)")
-        ctrl = r.controller
-        if ctrl["kind"] == "sof":
-            text += f"\n  F = {[[float(f'{x:.6g}') for x in row] for row in ctrl['F'].tolist()]}"
-        else:
-            for k in ("Ac", "Bc", "Cc", "Dc"):
-                text += f"\n  {k} = {[[float(f'{x:.6g}') for x in row] for row in (ctrl[k].tolist() if hasattr(ctrl[k], 'tolist') else ctrl[k])]}"
-        from ..types import Controller
-        from ._bounds import bounds_text, lower_bounds
+        return design_max_h(sys_, gamma, d, h_start=h_max, **kw)
+    if h_max is None:
+        raise InputError("is required (or use --gamma G --largest-hmax)", field="--hmax")
+    return design(sys_, h_max, d, gamma=gamma, **kw)
 
-        c = Controller.from_dict(ctrl)
-        payload["lower_bounds"] = lower_bounds(c.plant(sys_), c.F, r.h_max, r.d, sim=not no_sim_bound)
-        text += bounds_text(payload["lower_bounds"], r.gamma)
+
+def _certified_text(r, sys_, payload: dict, no_sim_bound: bool) -> str:
+    """The CERTIFIED line, the controller's matrices and the lower bounds (added to ``payload``)."""
+    from ..types import Controller
+    from ._bounds import bounds_text, lower_bounds
+
+    where = f"h_max = {r.h_max:.6g}" + ("" if r.d is None else f", d = {r.d:g}")
+    text = (f"CERTIFIED: γ = {r.gamma:.6g} at {where} ({r.condition}, {r.controller['kind'].upper()}, method {r.method}, "
+            f"{r.iterations} iterations, {r.wall_time:.1f} s)")
+    ctrl = r.controller
+    if ctrl["kind"] == "sof":
+        text += f"\n  F = {[[float(f'{x:.6g}') for x in row] for row in ctrl['F'].tolist()]}"
     else:
-        text = f"NOT CERTIFIED ({r.status}, {r.iterations} iterations, {r.wall_time:.1f} s)" + "".join(f"\n  reason: {x}" for x in r.reasons)
+        for k in ("Ac", "Bc", "Cc", "Dc"):
+            text += f"\n  {k} = {[[float(f'{x:.6g}') for x in row] for row in (ctrl[k].tolist() if hasattr(ctrl[k], 'tolist') else ctrl[k])]}"
+    c = Controller.from_dict(ctrl)
+    payload["lower_bounds"] = lower_bounds(c.plant(sys_), c.F, r.h_max, r.d, sim=not no_sim_bound)
+    return text + bounds_text(payload["lower_bounds"], r.gamma)
+
+
+def _record_text(r, nc) -> str:
+    """What stopped the design, the two DOF starts' γ (``--dynamics``) and the notes."""
+    text = ""
     conv = getattr(r, "convergence", None)
     if conv:
         text += f"\n  {conv['text']}"
@@ -121,13 +159,7 @@ def command(system, h_max, d, controller, nc, gamma, largest_hmax, method, max_i
                  f"collapsed to SOF: {'yes' if r.collapsed_to_sof else 'no'}, order nc = {r.controller['nc'] if r.controller else nc}")
     for n in r.notes:
         text += f"\n  note: {n}"
-    text += write_out(cert, out_p, payload)
-    if as_json:
-        payload["log"] = r.log
-        emit_json(payload)
-    else:
-        click.echo(text)
-    return 0 if r.certified else 1
+    return text
 
 
 def _norm_command(sys_, h_max, controller, nc, out, as_json):
