@@ -21,6 +21,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from functools import partial
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.linalg as sla
@@ -72,81 +74,144 @@ class NormDesignResult:
                 "notes": list(self.notes)}
 
 
+class _Grids(NamedTuple):
+    """The objective's fixed grids: the polytope's vertices ``alpha``, the delays of the objective and
+    of the stability check, and two frequency grids in the plant's scale (``wgrid`` merged into every
+    evaluation, ``wfine`` for the reported norm)."""
+
+    alpha: Any
+    delays: Any
+    check: Any
+    wgrid: Any
+    wfine: Any
+
+
+def _grids(plant: System, h_max: float, n_delays: int, n_check: int) -> _Grids:
+    import jax.numpy as jnp
+
+    from ..batched import polytope_points
+
+    alpha = jnp.asarray(polytope_points(plant.n_vertices, 0, 0), jnp.float64)
+    delays = jnp.linspace(0.0, float(h_max), int(n_delays), dtype=jnp.float64)
+    check = jnp.linspace(0.0, float(h_max), int(n_check), dtype=jnp.float64)
+    scale = 1.0 + float(np.abs(np.asarray(plant.A)).max() + np.abs(np.asarray(plant.Ah)).max())
+    wfine = jnp.asarray(np.concatenate([[0.0], scale * np.logspace(-4, 4, 4 * FINE_GRID)]))
+    wgrid = jnp.asarray(np.concatenate([[0.0], scale * np.logspace(-3, 3, DENSE_GRID)]))
+    return _Grids(alpha, delays, check, wgrid, wfine)
+
+
+def _ex(M):
+    return M[..., None, :, :]
+
+
+def _loops(plant: System, x, a):
+    """The frozen closed loops of the gain ``x`` (flattened F̄) at the polytope points ``a``."""
+    from ..batched import frozen_loops
+
+    return frozen_loops(plant, x.reshape((plant.m, plant.p)), a)
+
+
+def _each_loop_delay(one, cl, delays):
+    """``one(A, Ah, B, C, D, h)`` for every loop of ``cl`` (leading axis) and every delay: (loops, delays, ...)."""
+    import jax
+
+    per_delay = jax.vmap(one, in_axes=(None, None, None, None, None, 0))
+    return jax.vmap(per_delay, in_axes=(0, 0, 0, 0, 0, None))(cl.A, cl.Ah, cl.B, cl.C, cl.D, delays)
+
+
+def _dense(g: _Grids, cl):
+    """The peak over the fixed grid ``wgrid`` in the plant's (not the loop's) frequency scale, and its
+    frequency: hinf_norm's grid scales with the loop matrices, so a large controller moves it away
+    from the plant's resonances."""
+    import jax.numpy as jnp
+
+    from ..batched._hinf import sigma_max
+
+    v = _each_loop_delay(lambda A, Ah, B, C, D, h: sigma_max(A, Ah, B, C, D, h, g.wgrid), cl, g.delays)
+    v = jnp.where(jnp.isfinite(v), v, -1.0)
+    return v.max(axis=-1), g.wgrid[jnp.argmax(v, axis=-1)]
+
+
+def _values(plant: System, g: _Grids, x):
+    """The norm of every (vertex, delay) loop and its peak frequency; inf where unstable or NaN."""
+    import jax.numpy as jnp
+
+    from ..batched import hinf_norm
+
+    cl = _loops(plant, x, g.alpha)
+    norm, _, w = hinf_norm(_ex(cl.A), _ex(cl.Ah), _ex(cl.B), _ex(cl.C), _ex(cl.D), g.delays, candidates=CANDIDATES,
+                           return_details=True)
+    dv, dw = _dense(g, cl)
+    w = jnp.where(dv > norm, dw, w)
+    norm = jnp.where(jnp.isfinite(norm), jnp.maximum(norm, dv), norm)
+    return jnp.where(jnp.isnan(norm), jnp.inf, norm), w
+
+
+def _fine(plant: System, g: _Grids, x):
+    """The largest norm on the check delays with the denser frequency search (the reported bound)."""
+    import jax.numpy as jnp
+
+    from ..batched import hinf_norm
+    from ..batched._hinf import sigma_max
+
+    cl = _loops(plant, x, g.alpha)
+    norm = hinf_norm(_ex(cl.A), _ex(cl.Ah), _ex(cl.B), _ex(cl.C), _ex(cl.D), g.check, grid=FINE_GRID,
+                     candidates=CANDIDATES)
+    v = _each_loop_delay(lambda A, Ah, B, C, D, h: sigma_max(A, Ah, B, C, D, h, g.wfine).max(), cl, g.check)
+    norm = jnp.where(jnp.isfinite(norm), jnp.maximum(norm, v), norm)
+    return jnp.max(jnp.where(jnp.isnan(norm), jnp.inf, norm))
+
+
+def _active(plant: System, x, a, h, w):
+    """The peak of one loop at its (fixed) frequency: the envelope-theorem gradient of the active term."""
+    from ..batched._hinf import sigma_max
+
+    cl = _loops(plant, x, a[None])
+    return sigma_max(cl.A[0], cl.Ah[0], cl.B[0], cl.C[0], cl.D[0], h, w[None])[0]
+
+
+def _abscissa(plant: System, g: _Grids, x):
+    """The largest spectral abscissa of the loops over the check delays (inf for NaN)."""
+    import jax.numpy as jnp
+
+    from ..batched import spectral_abscissa
+
+    cl = _loops(plant, x, g.alpha)
+    a = spectral_abscissa(_ex(cl.A), _ex(cl.Ah), g.check)
+    return jnp.max(jnp.where(jnp.isnan(a), jnp.inf, a))
+
+
+def _all_terms(plant: System, g: _Grids, x, w):
+    """Value and gradient of every (vertex, delay) peak at its frequency, and of ω = 0 (the same for
+    every delay) per vertex."""
+    import jax
+    import jax.numpy as jnp
+
+    alpha, delays = g.alpha, g.delays
+    aa = jnp.repeat(alpha, delays.shape[0], axis=0)
+    hh = jnp.tile(delays, alpha.shape[0])
+    a2 = jnp.concatenate([aa, alpha])
+    h2 = jnp.concatenate([hh, jnp.zeros(alpha.shape[0], delays.dtype)])
+    w2 = jnp.concatenate([w.reshape(-1), jnp.zeros(alpha.shape[0], w.dtype)])
+    vg = jax.vmap(jax.value_and_grad(partial(_active, plant)), in_axes=(None, 0, 0, 0))
+    return vg(x, a2, h2, w2)
+
+
 class _Objective:
     """f(F̄) and its gradient (jit-compiled once per plant and delay grid), counting evaluations."""
 
     def __init__(self, plant: System, h_max: float, n_delays: int, n_check: int):
         import jax
-        import jax.numpy as jnp
 
-        from ..batched import frozen_loops, hinf_norm, polytope_points, spectral_abscissa
-        from ..batched._hinf import sigma_max
-
-        alpha = jnp.asarray(polytope_points(plant.n_vertices, 0, 0), jnp.float64)
-        delays = jnp.linspace(0.0, float(h_max), int(n_delays), dtype=jnp.float64)
-        check = jnp.linspace(0.0, float(h_max), int(n_check), dtype=jnp.float64)
-        shape = (plant.m, plant.p)
-        scale = 1.0 + float(np.abs(np.asarray(plant.A)).max() + np.abs(np.asarray(plant.Ah)).max())
-        wfine = jnp.asarray(np.concatenate([[0.0], scale * np.logspace(-4, 4, 4 * FINE_GRID)]))
-        wgrid = jnp.asarray(np.concatenate([[0.0], scale * np.logspace(-3, 3, DENSE_GRID)]))
-        ex = lambda M: M[..., None, :, :]
-
-        def loops(x, a):
-            return frozen_loops(plant, x.reshape(shape), a)
-
-        def values(x):
-            cl = loops(x, alpha)
-            g, a, w = hinf_norm(ex(cl.A), ex(cl.Ah), ex(cl.B), ex(cl.C), ex(cl.D), delays, candidates=CANDIDATES,
-                                return_details=True)
-            dv, dw = dense(cl)
-            w = jnp.where(dv > g, dw, w)
-            g = jnp.where(jnp.isfinite(g), jnp.maximum(g, dv), g)
-            return jnp.where(jnp.isnan(g), jnp.inf, g), w
-
-        def dense(cl):
-            # a fixed grid in the plant's (not the loop's) frequency scale: hinf_norm's grid scales with
-            # the loop matrices, so a large controller moves it away from the plant's resonances
-            one = lambda A, Ah, B, C, D, h: sigma_max(A, Ah, B, C, D, h, wgrid)
-            v = jax.vmap(jax.vmap(one, in_axes=(None, None, None, None, None, 0)), in_axes=(0, 0, 0, 0, 0, None))(cl.A, cl.Ah, cl.B, cl.C, cl.D, delays)
-            v = jnp.where(jnp.isfinite(v), v, -1.0)
-            return v.max(axis=-1), wgrid[jnp.argmax(v, axis=-1)]
-
-        def fine(x):
-            cl = loops(x, alpha)
-            g = hinf_norm(ex(cl.A), ex(cl.Ah), ex(cl.B), ex(cl.C), ex(cl.D), check, grid=FINE_GRID, candidates=CANDIDATES)
-            one = lambda A, Ah, B, C, D, h: sigma_max(A, Ah, B, C, D, h, wfine).max()
-            v = jax.vmap(jax.vmap(one, in_axes=(None, None, None, None, None, 0)), in_axes=(0, 0, 0, 0, 0, None))(cl.A, cl.Ah, cl.B, cl.C, cl.D, check)
-            g = jnp.where(jnp.isfinite(g), jnp.maximum(g, v), g)
-            return jnp.max(jnp.where(jnp.isnan(g), jnp.inf, g))
-
-        def active(x, a, h, w):
-            # the peak at its (fixed) frequency: the envelope-theorem gradient of the active term
-            cl = loops(x, a[None])
-            return sigma_max(cl.A[0], cl.Ah[0], cl.B[0], cl.C[0], cl.D[0], h, w[None])[0]
-
-        def abscissa(x):
-            cl = loops(x, alpha)
-            a = spectral_abscissa(ex(cl.A), ex(cl.Ah), check)
-            return jnp.max(jnp.where(jnp.isnan(a), jnp.inf, a))
-
-        def all_terms(x, w):
-            # every (vertex, delay) peak at its frequency, and ω = 0 (the same for every delay) per vertex
-            aa = jnp.repeat(alpha, delays.shape[0], axis=0)
-            hh = jnp.tile(delays, alpha.shape[0])
-            a2 = jnp.concatenate([aa, alpha])
-            h2 = jnp.concatenate([hh, jnp.zeros(alpha.shape[0], delays.dtype)])
-            w2 = jnp.concatenate([w.reshape(-1), jnp.zeros(alpha.shape[0], w.dtype)])
-            vg = jax.vmap(jax.value_and_grad(active), in_axes=(None, 0, 0, 0))
-            return vg(x, a2, h2, w2)
-
-        self._values = jax.jit(values)
-        self._fine = jax.jit(fine)
-        self._grad = jax.jit(jax.grad(active))
-        self._terms = jax.jit(all_terms)
-        self._abscissa = jax.jit(abscissa)
-        self.alpha = np.asarray(alpha)
-        self.delays, self.check = np.asarray(delays), np.asarray(check)
-        self.shape, self.count = shape, 0
+        g = _grids(plant, h_max, n_delays, n_check)
+        self._values = jax.jit(partial(_values, plant, g))
+        self._fine = jax.jit(partial(_fine, plant, g))
+        self._grad = jax.jit(jax.grad(partial(_active, plant)))
+        self._terms = jax.jit(partial(_all_terms, plant, g))
+        self._abscissa = jax.jit(partial(_abscissa, plant, g))
+        self.alpha = np.asarray(g.alpha)
+        self.delays, self.check = np.asarray(g.delays), np.asarray(g.check)
+        self.shape, self.count = (plant.m, plant.p), 0
 
     def __call__(self, x):
         """(f, ∇f) at x (the gradient of the active vertex and delay); (inf, NaN) where unstable."""
@@ -409,17 +474,53 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
     """
     t0 = time.perf_counter()
     nc = int(nc)
-    plant = augment(system, nc) if nc else system
-    obj = _Objective(plant, h_max, n_delays, N_CHECK)
+    obj = _Objective(augment(system, nc) if nc else system, h_max, n_delays, N_CHECK)
     if static_gains is None:
         static_gains = _static_starts(system, h_max, seed)
+    cands = _candidates(system, nc, list(static_gains), starts, seed)
+    rows, scored = _screen_starts(obj, cands)
+    best = _optimise(obj, scored, rows, max_iter, restarts)
+    kind = "dof" if nc else "sof"
+    if best is None:
+        Fbar = cands[0][1] if cands else np.zeros(obj.shape)
+        return NormDesignResult(Controller.from_Fbar(Fbar, system.m, system.p, kind), math.inf, nc, float(h_max), False,
+                                obj.delays, rows, obj.count, time.perf_counter() - t0, "none",
+                                ["no starting controller gives stable frozen loops at every delay of the grid"])
+    x, f, origin = best
+    stable = obj.stable(x)
+    f = max(f, obj.fine_norm(x))
+    notes = [] if stable else ["a frozen loop on the fine delay grid is not stable: the norm is not a valid bound"]
+    ctrl = Controller.from_Fbar(x.reshape(obj.shape), system.m, system.p, kind)
+    return NormDesignResult(ctrl, f, nc, float(h_max), stable, obj.delays, rows, obj.count, time.perf_counter() - t0,
+                            origin, notes)
+
+
+def _optimise(obj: _Objective, scored, rows: list, max_iter: int, restarts: int):
+    """BFGS from each scored start (a row (origin, f₀, f) each, appended to ``rows``): the best
+    (x, f, origin) with finite f, or None."""
+    best = None
+    for origin, F0, f0 in scored:
+        x, f = bfgs_max(obj, F0.ravel(), max_iter=max_iter, restarts=restarts, stable=obj.stable, bundle=obj.bundle)
+        rows.append((origin, f0, f))
+        if math.isfinite(f) and (best is None or f < best[1]):
+            best = (x, f, origin)
+    return best
+
+
+def _candidates(system: System, nc: int, static_gains: list, starts, seed: int):
+    """(origin, F̄) starts: the given ones first, then the embedded static gains and observer-based
+    controllers (nc ≥ 1, :func:`starting_controllers`) or the static gains themselves (nc = 0)."""
+    cands = [(f"given start {i + 1}", np.asarray(s, float)) for i, s in enumerate(starts or [])]
     if nc:
-        cands = [(f"given start {i + 1}", np.asarray(s, float)) for i, s in enumerate(starts or [])]
-        cands += starting_controllers(system, nc, list(static_gains), seed=seed)
-    else:
-        cands = [(f"given start {i + 1}", np.asarray(s, float)) for i, s in enumerate(starts or [])]
-        cands += [(f"static gain {i + 1}", np.asarray(F, float)) for i, F in enumerate(static_gains)]
-    rows, best, scored = [], None, []
+        return cands + starting_controllers(system, nc, static_gains, seed=seed)
+    return cands + [(f"static gain {i + 1}", np.asarray(F, float)) for i, F in enumerate(static_gains)]
+
+
+def _screen_starts(obj: _Objective, cands):
+    """The starts worth optimising, (origin, F̄, f(F̄)): every stable one except the observer-based
+    starts beyond the ``LQG_KEEP`` best; and the rows (origin, f₀, f) of those left out (f₀ = inf:
+    unstable; f = NaN: not optimised)."""
+    rows, scored = [], []
     for origin, F0 in cands:
         f0, _ = obj(F0.ravel())
         if not math.isfinite(f0):
@@ -429,27 +530,7 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
     lqg = sorted((c for c in scored if c[0].startswith("observer")), key=lambda c: c[2])
     scored = [c for c in scored if not c[0].startswith("observer")] + lqg[:LQG_KEEP]
     rows += [(o, f0, math.nan) for o, _, f0 in lqg[LQG_KEEP:]]  # not optimised
-    for origin, F0, f0 in scored:
-        x, f = bfgs_max(obj, F0.ravel(), max_iter=max_iter, restarts=restarts, stable=obj.stable, bundle=obj.bundle)
-        rows.append((origin, f0, f))
-        if math.isfinite(f) and (best is None or f < best[1]):
-            best = (x, f, origin)
-    notes = []
-    if best is None:
-        raise_or = "no starting controller gives stable frozen loops at every delay of the grid"
-        Fbar = cands[0][1] if cands else np.zeros(obj.shape)
-        ctrl = Controller.from_Fbar(Fbar, system.m, system.p, "dof" if nc else "sof")
-        return NormDesignResult(ctrl, math.inf, nc, float(h_max), False, obj.delays, rows, obj.count,
-                                time.perf_counter() - t0, "none", [raise_or])
-    x, f, origin = best
-    Fbar = x.reshape(obj.shape)
-    stable = obj.stable(x)
-    f = max(f, obj.fine_norm(x))
-    if not stable:
-        notes.append("a frozen loop on the fine delay grid is not stable: the norm is not a valid bound")
-    ctrl = Controller.from_Fbar(Fbar, system.m, system.p, "dof" if nc else "sof")
-    return NormDesignResult(ctrl, f, nc, float(h_max), stable, obj.delays, rows, obj.count, time.perf_counter() - t0,
-                            origin, notes)
+    return rows, scored
 
 
 # ---------------------------------------------------------------------------------------------
