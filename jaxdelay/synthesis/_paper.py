@@ -224,7 +224,7 @@ class _Runs:
         self.total_k += k
         self.runs.append({"gamma": g, "certified": cert is not None, "iterations": k, "reason": reason, "log": log})
         if cert is not None and (self.best is None or cert.gamma < self.best[0].gamma):
-            self.best = (cert, k, log)
+            self.best = (cert, log)
         return cert is not None
 
     def result(self, wall) -> DesignResult:
@@ -236,13 +236,13 @@ class _Runs:
             last = runs[-1]
             return DesignResult(False, None, h_max, d, None, self.total_k, [], "not_certified", wall, None, [last["reason"]],
                                 "paper", cond, self.count, last["log"], None, notes, None, {"runs": _summ(runs)})
-        cert, k, log = self.best
+        cert, log = self.best
         collapsed = is_collapsed_to_sof(cert.gain(), self.system.m, self.system.p, rtol=1e-7) if self.dof else None
         hist = [r["gamma"] for r in runs if r["certified"]]
         hist = [min(hist[: i + 1]) for i in range(len(hist))]
         return DesignResult(True, cert.gamma, h_max, d, cert, self.total_k, hist, "certified", wall, cert.controller, [],
                             "paper", cond, self.count, log, collapsed, notes, None,
-                            {"runs": _summ(runs), "iterations_last_run": k})
+                            {"runs": _summ(runs)})
 
 
 def _bracket_gamma(run: _Runs):
