@@ -23,6 +23,18 @@ class DesignResult:
     last fixed-gain analysis, and ``text`` (e.g. "stopped at budget (60 iterations), still
     improving by 0.4 % over the last 5 iterations"). ``solves`` counts every SDP the design solved
     (and its solver calls); ``sdp_solves`` (the JSON key) is its SDP count.
+
+    ``extra`` holds what only some designs record; :meth:`to_dict` (the CLI's ``--json``) puts its
+    keys at the top level:
+
+    - DOF, default method (when it ran its SOF stage): ``sof_gamma`` and ``sof_iterations`` (the SOF design the DOF one started
+      from; ``iterations`` includes them), ``sof_started_gamma`` (γ of the design started from it);
+      with ``dynamics``: ``dynamics_started_gamma`` and ``norm_design`` (the norm design's lower
+      bound, start, stability, evaluations and time).
+    - :func:`design_max_h`: ``h_history`` (one entry per design: ``h_max, certified, gamma,
+      iterations``) and ``h_upper_tried`` (the smallest h_max tried that did not certify, above the
+      returned one: the search's bracket; None when none failed up to ``h_cap``).
+    - ``method="paper"``: ``runs`` (each run of Algorithm 1: ``gamma, certified, iterations, reason``).
     """
 
     certified: bool
