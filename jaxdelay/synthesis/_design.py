@@ -113,25 +113,10 @@ def design(system: System, h_max: float, d: float | None = None, *, controller: 
     condition : None (the paper's) or another registered condition (``"wirtinger"``,
         ``"bessel-legendre-N"``): the paper's design warm-starts a verified descent under it
         (:mod:`._condition_descent`).
-    options : a :class:`DesignOptions` with every search option below (then leave those keywords
-        out); or give them as keywords:
-    method : ``"default"`` (screened starts + monotone convex-overbounding descent) or ``"paper"``
-        (Algorithm 1, see :func:`jaxdelay.synthesis.algorithm1`).
-    max_iter : descent iterations in all (default 60; Algorithm 1: k_max, default 3000).
-    gain_bound, gain_bound_kind : optional F'F < αI (``"spectral"``) or trace(F'F) < α (``"trace"``).
-    decay : optional decay rate σ ≥ 0: the (1,1) block gets +σP during the design (eq. 29's shift);
-        the certificate itself is of the unshifted condition.
-    progress : callable receiving dicts with ``iteration, gamma, lambda, phase``.
-    warm_start : default method: a previous DesignResult or Certificate (its gain is tried first).
-    seed, starts : default method: the screen's seed, and how many certified starts are probed.
-    explore : default method: when False and the warm start certifies here, descend from it only
-        (no screen, no continuation): what sweeps along h_max want.
-    dynamics : default method, DOF only: also run the dynamics-started design (a fixed-order
-        controller minimising the largest constant-delay H∞ norm, :func:`jaxdelay.norm_design`,
-        certified by a balanced fixed-controller SDP, then the descent) and return the better of it
-        and the SOF-started design, with both γ in ``extra``. Off by default: it costs minutes (JAX
-        compilation and thousands of norm evaluations), and on the paper's examples its controllers
-        have not yet been certified (see the issue-10 note).
+    options : a :class:`DesignOptions`; or its fields as keywords (``method``, ``max_iter``,
+        ``gain_bound``, ``gain_bound_kind``, ``decay``, ``progress``; default method only:
+        ``warm_start``, ``seed``, ``starts``, ``explore``, ``dynamics``), described there. Each
+        method refuses the options it would ignore.
 
     Returns
     -------
@@ -280,7 +265,7 @@ def _ray_search(system, plant, dof, h_max, d, cond, candidates, opts: DesignOpti
     return out
 
 
-def _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, decay, count):
+def _finish(system, plant, F, vals, dof, h_max, d, cond, count):
     """The end point's best verified certificate: its own matrices, or a last fixed-controller analysis.
 
     The analysis (:func:`jaxdelay.lmi.analysis.solve_fixed_gain`, what ``analyze`` runs) always
@@ -288,7 +273,7 @@ def _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, decay, count):
     of that gain agrees. Returns (certificate or None, γ of the analysis or None).
     """
     ctrl = _ctrl(system, F, dof)
-    cert, report, reasons = certify_values(system, ctrl, vals, h_max, d, None, cond, {"method": "default"})
+    cert, _, _ = certify_values(system, ctrl, vals, h_max, d, None, cond, {"method": "default"})
     out = solve_fixed_gain(system, plant, F, ctrl, h_max, d, None, cond)
     count += out.count
     c2 = out.cert
@@ -313,8 +298,8 @@ def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, cond,
         return out
     best = _probe_starts(plant, starts, h_max, d, budget, steps, out)
     out["origin"] = best["origin"]
-    cert, hist, info, g_an = _continue_and_polish(system, plant, dof, best, len(starts), h_max, d, gamma, cond, budget,
-                                                  steps, out)
+    cert, hist, info, g_an = _continue_and_polish(system, plant, dof, best, len(starts), h_max, d, cond, budget, steps,
+                                                  out)
     cbest = min([x for x in (cert, best["c0"]) if x is not None], key=lambda x: x.gamma)
     out["cert"] = cbest
     out["history"] = hist + ([cbest.gamma] if cbest.gamma < hist[-1] else [])
@@ -349,7 +334,7 @@ def _probe_starts(plant, starts, h_max, d, budget, steps, out) -> dict:
     return min(probes, key=lambda p: p["hist"][-1])
 
 
-def _continue_and_polish(system, plant, dof, best, n, h_max, d, gamma, cond, budget, steps, out):
+def _continue_and_polish(system, plant, dof, best, n, h_max, d, cond, budget, steps, out):
     """Continue the best probe to the budget and polish its end point (see :func:`_descend_starts`).
     Returns (certificate of the last polish or None, γ history, the descent's stop info, γ of the analysis)."""
     progress = steps.progress
@@ -364,7 +349,7 @@ def _continue_and_polish(system, plant, dof, best, n, h_max, d, gamma, cond, bud
                                           info)
             _tally(out, lg, ns, best["idx"])
             hist = hist + h2
-        cert, g_an = _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, steps.decay, out["solves"])
+        cert, g_an = _finish(system, plant, F, vals, dof, h_max, d, cond, out["solves"])
         if cert is None or cert.gamma >= hist[-1] * (1 - 10 * RTOL_WINDOW) or info["stop"] == "target" \
                 or out["iterations"] >= budget or rnd == POLISH_ROUNDS:
             break
