@@ -1,4 +1,5 @@
-"""One LRU of compiled cvxpy problems per process, shared by analysis and every synthesis step.
+"""One LRU of compiled cvxpy problems per process, shared by analysis and Algorithm 1's steps (the
+default descent's step needs none: :class:`jaxdelay.synthesis._steps.LinearizedStep`).
 
 A problem is built once per (class, plant matrices, options) and re-solved with new parameter
 values (DPP), so canonicalisation is paid once per shape. Balanced coordinates make new plants,

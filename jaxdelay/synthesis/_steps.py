@@ -1,4 +1,7 @@
-"""The convex sub-problems of every synthesis method, each built once (cvxpy DPP) and re-solved.
+"""The convex sub-problems of every synthesis method. Algorithm 1's steps are cvxpy problems built
+once per plant (DPP) and re-solved; the default descent's step (:class:`LinearizedStep`) is written
+straight into conic data and handed to Clarabel (no canonicalisation: its plant changes with every
+re-balancing of coordinates).
 
 All of them call :func:`jaxdelay.lmi.conditions.omega` (Theorem 1 / Corollary 1, written once);
 none writes the LMI again. The bilinear part of Ω in (P, S) × F is
