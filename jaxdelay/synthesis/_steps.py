@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from .._system import System
 from ..lmi import _solvers
 from ..lmi._cache import cached
-from ..lmi.analysis import CVX_OPS, EPS, lmi_le, positive_definite, sym_var
+from ..lmi.analysis import EPS
 from ..lmi.conditions import NUMPY, block_sizes, omega, omega_hat
 from ..lmi.conditions._ops import Ops
 
