@@ -167,6 +167,23 @@ def verify(system: System, cert: Certificate, *, interior_samples: int = 0, seed
     return _finish(plant, cert, F, reasons, margins, notes, interior_samples, seed)
 
 
+def float_margin(system: System, cert: Certificate) -> float:
+    """The certificate's smallest float margin: the relative λ_min of its positive-definite blocks and
+    the :func:`_jacobi_margin` of its negative-definite blocks at every vertex (NaN if not finite). No
+    proof of anything (:func:`verify` decides); a cheap pre-check that tells which of several
+    candidate γ cannot pass, so the exact arithmetic runs only where it can."""
+    plant, F, cond = cert.plant(system), cert.gain(), cert.condition_obj
+    lk = {}
+    for var in cond.variables():
+        M = np.asarray(cert.lk[var.name], dtype=float)
+        lk[var.name] = 0.5 * (M + M.T) if var.symmetric else M
+    margins = [_rel_margin(M, negative=False) for _, M in cond.positive(lk, NUMPY)]
+    coef = cond.coefficients(cert.h_max, cert.d, NUMPY)
+    for i in range(plant.n_vertices):
+        margins += [_jacobi_margin(M) for _, M in cond.negative(plant.vertex(i), F, lk, coef, cert.gamma ** 2, ops=NUMPY)]
+    return float(min(margins)) if all(np.isfinite(margins)) else float("nan")
+
+
 def _plant_reasons(system, cert) -> list[str]:
     """A certificate that names its plant (``system_sha256``) proves nothing for another one."""
     from ._limits import system_sha256
@@ -210,7 +227,8 @@ def _symmetric_parts(cert, cond, notes):
 
 def _vertex_checks(plant, cond, cert, F, lk_f, lk_x, margins) -> list[str]:
     """Every negative-definite block of the condition at every vertex: a float margin first (clear
-    failures are rejected there), then the exact decision."""
+    failures are rejected there, and that vertex's exact blocks are not built), then the exact
+    decision."""
     reasons = []
     coef_f = cond.coefficients(cert.h_max, cert.d, NUMPY)
     coef_x = cond.coefficients(cert.h_max, cert.d, EXACT)
@@ -218,19 +236,25 @@ def _vertex_checks(plant, cond, cert, F, lk_f, lk_x, margins) -> list[str]:
     Fx = _frac(F)
     for i in range(plant.n_vertices):
         v = plant.vertex(i)
-        vx = type(v)(*(_frac(M) for M in v))
         blocks_f = cond.negative(v, F, lk_f, coef_f, g2f, ops=NUMPY)
-        blocks_x = cond.negative(vx, Fx, lk_x, coef_x, g2x, ops=EXACT)
-        for (label, Mf), (_, Mx) in zip(blocks_f, blocks_x):
+        failed = []
+        for label, Mf in blocks_f:
             key = f"{label}[{i + 1}]"
             what = ("Ω" if label == "Omega" else label) + f" at vertex {i + 1}"
             margins[key] = _jacobi_margin(Mf)
             if not np.isfinite(margins[key]):
-                reasons.append(f"{what} is not finite")
+                failed.append(f"{what} is not finite")
             elif margins[key] < -1e-6:
-                reasons.append(f"{what} is not negative definite (relative λ_max {-margins[key]:.3g})")
-            elif not exact_positive_definite(-Mx):
-                reasons.append(f"{what} is not negative definite in exact arithmetic (relative margin {margins[key]:.3g})")
+                failed.append(f"{what} is not negative definite (relative λ_max {-margins[key]:.3g})")
+        reasons += failed
+        if failed:
+            continue  # rejected in floats: the exact blocks (the costly part) are not built
+        vx = type(v)(*(_frac(M) for M in v))
+        for label, Mx in cond.negative(vx, Fx, lk_x, coef_x, g2x, ops=EXACT):
+            if not exact_positive_definite(-Mx):
+                what = ("Ω" if label == "Omega" else label) + f" at vertex {i + 1}"
+                reasons.append(f"{what} is not negative definite in exact arithmetic "
+                               f"(relative margin {margins[f'{label}[{i + 1}]']:.3g})")
     return reasons
 
 
