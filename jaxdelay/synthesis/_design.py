@@ -569,12 +569,18 @@ def _sof_part(warm_start, system):
     return None
 
 
+CONTINUATION_STEPS = 8  # designs tried past the bisection's bracket (see _DesignsAlongH.continue_up)
+
+
 def design_max_h(system: System, gamma: float, d: float | None = None, *, h_start: float | None = None, rtol: float = 1e-2,
                  h_cap: float = 100.0, progress=None, **kw) -> DesignResult:
     """The largest h_max at which a controller with certified γ ≤ ``gamma`` was found.
 
     Brackets from ``h_start`` (doubling up / halving down), then bisects to relative width ``rtol``;
-    each design is warm-started from the largest certified one so far (default method). The LMI
+    each design is warm-started from the largest certified one so far (default method). Then a
+    continuation: h_max is stepped up by 2·rtol from the largest certified value while that certifies
+    (up to :data:`CONTINUATION_STEPS` designs), since the failures that closed the bracket started far
+    below it. The LMI
     need not be monotone in h_max, so this is the largest value met, not a proof that none above
     exists. Other keyword arguments are those of :func:`design` (``options=`` included);
     ``progress`` receives one entry per design.
@@ -587,7 +593,7 @@ def design_max_h(system: System, gamma: float, d: float | None = None, *, h_star
     run = _DesignsAlongH(system, gamma, d, problem, opts, progress)
     h = h_start or (getattr(getattr(opts.warm_start, "certificate", opts.warm_start), "h_max", None) or 0.5)
     hi = largest_h(run, h, grow=1.5, shrink=2.0, h_min=1e-3, h_cap=h_cap, rtol=rtol).hi
-    return run.result(hi, time.perf_counter() - t0)
+    return run.result(run.continue_up(hi, rtol, h_cap), time.perf_counter() - t0)
 
 
 class _DesignsAlongH:
@@ -614,6 +620,17 @@ class _DesignsAlongH:
             self.best = r
             self.warm = r
         return r.certified
+
+    def continue_up(self, hi, rtol, h_cap, steps: int = CONTINUATION_STEPS):
+        """Continuation past the bisection: the designs that failed at the upper end started from a
+        certificate far below it. Step h_max up by 2·rtol from the best certified one, warm-started from
+        it, while that certifies (at most ``steps`` times). Returns the new upper end tried."""
+        for _ in range(steps if self.best is not None and hi is not None else 0):
+            h = self.best.h_max * (1 + 2 * rtol)
+            if h > h_cap or not self(h):
+                return max(hi, h) if h <= h_cap else hi
+            hi = max(hi, h * (1 + 2 * rtol))
+        return hi
 
     def result(self, hi, wall) -> DesignResult:
         """The best design, carrying the search's totals and record (``hi``: the upper end tried)."""
