@@ -5,7 +5,12 @@ matrices and the gain together: the bilinear part of Theorem 1 is linearised at 
 and its remainder bounded by a Schur complement (convex overbounding), so every solution is
 feasible for the true condition and the current point is feasible for the step. γ therefore never
 rises; a step is also accepted only if a float check of the true LMI passes, so the history is
-non-increasing by construction. Before each step the state coordinates are re-balanced
+non-increasing by construction. When the step's point fails that float check only by the solver's
+residuals (it sits on the boundary of the LMI: "optimal_inaccurate", largest eigenvalue of Ω ≈ +1e-7)
+but promises a clear decrease, its gain is re-certified by a fixed-gain analysis (the LK matrices
+re-optimised for that gain by a fixed-gain SDP and, if that point does not verify, by ``analyze``'s
+margin SDP at a γ just above the step's; exact verifier); the step is accepted when that γ is lower (logged
+``recertified``). Before each step the state coordinates are re-balanced
 (x = T x̃ with T = P^{-1/2}, see :func:`jaxdelay.lmi.analysis.transform_system`), which keeps the
 SDPs well scaled when the gain grows large (Example 1). The weight τ of the overbound is adapted:
 τ balances the size of ΔP against ΔF, and a rejected step shrinks the trust in the linearisation.
@@ -30,6 +35,7 @@ def _cond(P):
 WINDOW = 5          # accepted iterations over which the relative change of γ is measured
 RTOL_WINDOW = 2e-4  # converged when γ fell by less than this (relative) over the window ...
 RTOL_STEP = 2e-5    # ... and the last step's relative decrease (the stationarity measure) is below this
+TAU_TRIES = (1, -1, 2)  # log10 of the trust weights tried after a rejection, relative to the rejected one
 
 
 def converged(history, window=WINDOW, rtol_window=RTOL_WINDOW, rtol_step=RTOL_STEP):
@@ -87,7 +93,7 @@ class _Descent:
         self.cur = dict(vals, F=self.F)
         self.g_prev = math.sqrt(max(self.cur["gamma2"], 0.0))
         self.history, self.log, self.trace = [], [], [self.g_prev]
-        self.solves, self.rejects, self.tau_f = SolveCount(), 0, 1.0
+        self.solves, self.rejects, self.tau_f, self.tau_base = SolveCount(), 0, 1.0, 1.0
         self.T = balancing_transform(self.cur["P"])
         self.rtol_window = RTOL_WINDOW if opts.tol is None else opts.tol
 
@@ -97,6 +103,8 @@ class _Descent:
     def iterate(self, k, info):
         """One step: solve, check, accept or reject. Returns the stop reason, or None to go on."""
         status, new, ok, tau = self.solve_step()
+        if not ok and self.solved(status, new):
+            new, ok, status = self.recertify(new, status)
         g_new = math.sqrt(max(new["gamma2"], 0.0)) if ok else math.inf
         accepted = ok and g_new <= self.g_prev * (1 + 1e-9)
         self.log.append({"iteration": self.opts.it0 + k + 1, "gamma": g_new if accepted else self.g_prev, "status": status,
@@ -132,6 +140,40 @@ class _Descent:
             ok = strictly_feasible(pl, dict(step.values()), self.h_max, self.d, decay=o.decay)
         return status, new, ok, tau
 
+    @staticmethod
+    def solved(status, new) -> bool:
+        """The step SDP returned a point (it failed only the float check of the true LMI)."""
+        return new.get("F") is not None and new.get("gamma2") is not None and status not in _solvers.INFEASIBLE
+
+    def recertify(self, new, status):
+        """The step's gain with its LK matrices re-optimised by a fixed-gain analysis (started in the
+        current balanced coordinates), when the step promised a decrease of more than ``RTOL_STEP``
+        (the fallback, ``analyze``'s margin SDP at γ = (1 + 10 RTOL_STEP) × the step's γ, when that γ is
+        still a decrease). Returns (point, passes the float check, status); the analysis's point is verified exactly and
+        float-checked like a step's."""
+        from ..certificate import condition_name, sof_controller
+        from ..lmi.analysis import analyze, solve_fixed_gain
+
+        g_step = math.sqrt(max(new["gamma2"], 0.0))
+        if self.opts.decay is not None or not g_step < self.g_prev * (1 - RTOL_STEP):
+            return new, False, status
+        F = np.asarray(new["F"], float)
+        out = solve_fixed_gain(self.plant, self.plant, F, sof_controller(F), self.h_max, self.d, None,
+                               condition_name(False, self.d is not None), T=self.T, rounds=2)
+        self.solves += out.count
+        cert = out.cert
+        g_try = g_step * (1 + 10 * RTOL_STEP)
+        if cert is None and g_try < self.g_prev * (1 - RTOL_STEP):
+            # near the LMI's boundary: ``analyze`` at a γ just above the step's (a margin SDP)
+            r = analyze(self.plant, F, self.h_max, self.d, gamma=g_try, refine=False)
+            self.solves.add(r.attempts, sdp=len(r.attempts))
+            cert = r.certificate
+        if cert is None or not cert.gamma < self.g_prev:
+            return new, False, status
+        vals = dict(cert.point.values(), F=F, gamma2=cert.gamma ** 2)
+        ok = strictly_feasible(self.plant, vals, self.h_max, self.d)
+        return vals, ok, "recertified"
+
     def accept(self, new, g_new, k, info) -> bool:
         """Move to the accepted point ``new``; True when :func:`converged`."""
         self.F, self.cur, self.rejects = new["F"], new, 0
@@ -144,8 +186,11 @@ class _Descent:
         return done
 
     def reject(self) -> bool:
-        """Try the other balance of ΔP against ΔF and re-balance; True after four rejections in a row."""
+        """Try another balance of ΔP against ΔF (×10, ×0.1, ×100 the one rejected first: four distinct
+        weights) and re-balance; True after four rejections in a row."""
         self.rejects += 1
-        self.tau_f *= 10.0 if self.rejects % 2 else 0.01
+        if self.rejects == 1:
+            self.tau_base = self.tau_f
+        self.tau_f = self.tau_base * 10.0 ** TAU_TRIES[(self.rejects - 1) % len(TAU_TRIES)]
         self.T = balancing_transform(self.cur["P"])
         return self.rejects >= 4
