@@ -17,7 +17,7 @@ from .._system import System, augment, dof_to_Fbar, is_collapsed_to_sof
 from ..certificate import Certificate, condition_name, dof_controller, sof_controller
 from ..errors import InputError
 from .._search import largest_h
-from ..lmi.analysis import certify_values, check_rate, resolve_condition, solve_fixed_gain
+from ..lmi.analysis import balancing_transform, certify_values, check_rate, resolve_condition, solve_fixed_gain
 from ..types import ControllerKind, SolveCount
 from ..verification import verify
 from ._options import DescentOptions, DesignOptions
@@ -86,9 +86,10 @@ def _warm_gain(warm_start, dof, nc):
     return F
 
 
-def _cert_start(system, plant, F, dof, h_max, d, cond, count: SolveCount):
-    """(certificate or None, reasons) of a fixed-gain SDP for ``F``; its solves are added to ``count``."""
-    out = solve_fixed_gain(system, plant, F, _ctrl(system, F, dof), h_max, d, None, cond)
+def _cert_start(system, plant, F, dof, h_max, d, cond, count: SolveCount, T=None):
+    """(certificate or None, reasons) of a fixed-gain SDP for ``F`` (first in the coordinates x = T x̃
+    when ``T`` is given); its solves are added to ``count``."""
+    out = solve_fixed_gain(system, plant, F, _ctrl(system, F, dof), h_max, d, None, cond, T=T)
     count += out.count
     return out.cert, out.reasons
 
@@ -256,28 +257,75 @@ def _sof_result(system, dof, h_max, d, gamma, cond, run, count, log, notes, star
                         notes, start_info, convergence=run["convergence"])
 
 
+RAY_DECADES = 4       # the ray search probes the best start's gain ×10, ×100, … (this many decades up)
+RAY_MAX_GAIN = 10 ** 4.5  # … up to the screen's largest gain magnitude (the ×√10 climb after it is not capped)
+
+
 def _ray_search(system, plant, dof, h_max, d, cond, candidates, opts: DesignOptions, count, tries=2):
-    """Scale the best certified gains along their ray (×√10 per step, both ways) while γ improves.
+    """Scale the best certified gains along their ray: the best one on a log scale (one fixed-gain
+    analysis per decade, RAY_DECADES up to RAY_MAX_GAIN, every decade probed until one does not certify:
+    γ along a ray need not be unimodal, own:2 rises from |F| = 2.8 to 10 and falls to its optimum at ~3·10³),
+    then ×√10 steps from the best decade while γ improves; and, as for the second best, ×√10 steps
+    from the start itself (the ray's local optimum near it). Each distinct end point is a candidate.
 
     The screen finds good directions; the LMI is often far more sensitive to the gain's magnitude
     (Example 1 needs |F| ~ 10³–10⁴, and the best screened high gains are not certifiable)."""
     out = []
-    for c0, _ in sorted(candidates, key=lambda x: x[0].gamma)[:tries]:
-        F0 = c0.gain()
-        for step in (10 ** 0.5, 10 ** -0.5):
-            best, k = c0, 1
-            while k <= 8:
-                F = F0 * step ** k
-                if not _within_bound(F, opts.gain_bound, opts.gain_bound_kind):
-                    break
-                c, _ = _cert_start(system, plant, F, dof, h_max, d, cond, count)
-                if c is None or c.gamma >= best.gamma * (1 - 1e-3):
-                    break
-                best, k = c, k + 1
-            if best is not c0:
-                out.append((best, f"ray search (×{step ** (k - 1):.3g})"))
-                break  # growing helped: no need to try shrinking
+    for i, (c0, _) in enumerate(sorted(candidates, key=lambda x: x[0].gamma)[:tries]):
+        probe = _RayProbe(system, plant, dof, h_max, d, cond, c0, opts, count)
+        found = [probe.climb(0)]  # the local optimum of the ray near the start ...
+        if i == 0:
+            probe.decades()
+            found.append(probe.climb(probe.best()))  # ... and the best one of the whole ray
+        for k in dict.fromkeys(found):
+            if k != 0:
+                out.append((probe.certs[k], f"ray search (×{10 ** (k / 2):.3g})"))
     return out
+
+
+class _RayProbe:
+    """Fixed-gain analyses of F₀·10^(k/2) for integer k (half-decades along the ray of a start's gain)."""
+
+    def __init__(self, system, plant, dof, h_max, d, cond, c0, opts: DesignOptions, count):
+        self.args = (system, plant, c0.gain(), dof, h_max, d, cond, opts, count)
+        self.certs, self.tried = {0: c0}, {0}
+        self.norm = float(np.linalg.norm(c0.gain()))
+
+    def at(self, k):
+        """The certificate at half-decade ``k`` (None if it does not certify or lies outside the gain bound)."""
+        if k not in self.tried:
+            system, plant, F0, dof, h_max, d, cond, opts, count = self.args
+            self.tried.add(k)
+            F = F0 * 10 ** (k / 2)
+            if _within_bound(F, opts.gain_bound, opts.gain_bound_kind):
+                near = self.certs[min(self.certs, key=lambda j: abs(j - k))]  # balanced by the nearest probe's P
+                c, _ = _cert_start(system, plant, F, dof, h_max, d, cond, count, T=balancing_transform(near.P))
+                if c is not None:
+                    self.certs[k] = c
+        return self.certs.get(k)
+
+    def decades(self):
+        """Every decade up, until one does not certify (smaller gains: the ×√10 steps of :meth:`climb`)."""
+        for j in range(1, RAY_DECADES + 1):
+            if self.norm * 10 ** j > RAY_MAX_GAIN * 1.0001 or self.at(2 * j) is None:
+                break
+
+    def best(self):
+        return min(self.certs, key=lambda k: self.certs[k].gamma)
+
+    def climb(self, b, span=8):
+        """×√10 steps from probe ``b`` while γ falls by 0.1 % (at most ``span`` half-decades away);
+        returns where it stopped."""
+        for step in (1, -1):
+            k = b
+            while abs(k + step) <= span + 2 * RAY_DECADES:
+                c = self.at(k + step)
+                if c is None or c.gamma >= self.certs[k].gamma * (1 - 1e-3):
+                    break
+                k += step
+            if k != b:
+                return k  # moving this way helped: no need to try the other
+        return b
 
 
 def _finish(system, plant, F, vals, dof, h_max, d, gamma, cond, decay, count):
