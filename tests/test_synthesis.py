@@ -290,9 +290,10 @@ def _reference_step(plant, F0, P0, S0, h_max, d, tau, cap, bound_kind, alpha, de
     return prob.status, g2.value
 
 
-@pytest.mark.parametrize("spec,rate,bound_kind,decay", [("paper:2", False, None, None), ("paper:3", True, "spectral", 0.1),
-                                                        ("own:1", False, "trace", None)])
-def test_step_conic_data_matches_cvxpy_statement(spec, rate, bound_kind, decay):
+@pytest.mark.parametrize("spec,rate,bound_kind,decay,gain", [("paper:2", False, None, None, None),
+                                                             ("paper:3", True, "spectral", 0.1, [[-0.3704, -1.2470]]),
+                                                             ("own:1", False, "trace", None, [[10.0]])])
+def test_step_conic_data_matches_cvxpy_statement(spec, rate, bound_kind, decay, gain):
     """The step's conic data (Clarabel directly) and the same SDP stated in cvxpy reach the same optimal
     γ² to 1e-6 relative, at a certified design point (so the step is feasible), and the cvxpy problem the
     step builds for the solvers after Clarabel (from its own data) solves to the same value too. (Not
@@ -305,7 +306,10 @@ def test_step_conic_data_matches_cvxpy_statement(spec, rate, bound_kind, decay):
     s = load_system(spec)
     d = 0.3 if rate else None
     h = 0.3
-    res = design(s, h, d, max_iter=2, starts=1)
+    from jaxdelay.lmi.analysis import analyze
+    # a certified point: of a short design, or of the fixed-gain analysis of a moderate gain (at the
+    # high gains designs reach on own:1, F ≈ 2·10³, the solvers agree only to about 1e-5)
+    res = design(s, h, d, max_iter=2, starts=1) if gain is None else analyze(s, np.array(gain, float), h, d)
     assert res.certified
     pt = res.certificate.point.values()
     F0 = res.certificate.gain()
