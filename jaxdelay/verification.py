@@ -167,23 +167,6 @@ def verify(system: System, cert: Certificate, *, interior_samples: int = 0, seed
     return _finish(plant, cert, F, reasons, margins, notes, interior_samples, seed)
 
 
-def float_margin(system: System, cert: Certificate) -> float:
-    """The certificate's smallest float margin: the relative λ_min of its positive-definite blocks and
-    the :func:`_jacobi_margin` of its negative-definite blocks at every vertex (NaN if not finite). No
-    proof of anything (:func:`verify` decides); a cheap pre-check that tells which of several
-    candidate γ cannot pass, so the exact arithmetic runs only where it can."""
-    plant, F, cond = cert.plant(system), cert.gain(), cert.condition_obj
-    lk = {}
-    for var in cond.variables():
-        M = np.asarray(cert.lk[var.name], dtype=float)
-        lk[var.name] = 0.5 * (M + M.T) if var.symmetric else M
-    margins = [_rel_margin(M, negative=False) for _, M in cond.positive(lk, NUMPY)]
-    coef = cond.coefficients(cert.h_max, cert.d, NUMPY)
-    for i in range(plant.n_vertices):
-        margins += [_jacobi_margin(M) for _, M in cond.negative(plant.vertex(i), F, lk, coef, cert.gamma ** 2, ops=NUMPY)]
-    return float(min(margins)) if all(np.isfinite(margins)) else float("nan")
-
-
 def _plant_reasons(system, cert) -> list[str]:
     """A certificate that names its plant (``system_sha256``) proves nothing for another one."""
     from ._limits import system_sha256

@@ -169,39 +169,26 @@ def test_exact_positive_definite_agrees_with_a_fraction_elimination_on_the_bound
     assert seen[True] > 10 and seen[False] > 10   # both answers exercised
 
 
-@pytest.mark.parametrize("spec,F,h,d", [("paper:3", [[-0.3704, -1.2470]], 0.5, None), ("paper:1", None, 0.5, 0.5)])
-def test_float_pre_check_never_skips_a_gamma_the_exact_verifier_accepts(spec, F, h, d):
-    """certify_values sends a candidate γ to the exact verifier only when its float margin is above
-    −FLOAT_SKIP. On a certified point with γ scaled through the boundary, every γ the pre-check would
-    skip is one the exact verifier rejects, and the certified γ is the same with the pre-check off."""
+def test_a_vertex_rejected_in_floats_builds_no_exact_blocks(monkeypatch):
+    """The exact blocks (the verifier's costly part) are built only at vertices whose float margins
+    pass: a certificate claiming half its γ is rejected with no exact evaluation of Ω, an honest one
+    evaluates Ω exactly at every vertex."""
     import dataclasses
-    from jaxdelay.lmi import _certify
-    from jaxdelay.verification import float_margin
+    from jaxdelay.lmi.conditions import EXACT
+    from jaxdelay.lmi.conditions.paper import PaperCondition
 
-    s = load_system(spec)
-    if F is None:
-        from jaxdelay.synthesis import design
-        F = design(s, h, d, max_iter=2, starts=1).certificate.gain()
-    res = analyze(s, np.array(F, float), h, d)
-    assert res.certified
-    cert = res.certificate
-    skipped = 0
-    for f in (0.9, 0.99, 0.999, 0.9999, 0.99999, 1.0, 1.00001):
-        c = dataclasses.replace(cert, gamma=cert.gamma * f)
-        if float_margin(s, c) < -_certify.FLOAT_SKIP:
-            skipped += 1
-            assert not verify(s, c).certified, f
-    assert skipped >= 1  # the test crosses the boundary
-    vals = dict(cert.point.values())
-    vals["gamma2"] = (cert.gamma * 0.999) ** 2  # the solver's γ slightly below the certified one
-    ctrl = {"kind": "sof", "F": np.array(F, float)}
-    on = _certify.certify_values(s, ctrl, vals, h, d, None, cert.condition_obj)[0]
-    old = _certify.FLOAT_SKIP
-    try:
-        _certify.FLOAT_SKIP = float("inf")
-        off = _certify.certify_values(s, ctrl, vals, h, d, None, cert.condition_obj)[0]
-    finally:
-        _certify.FLOAT_SKIP = old
-    assert (on is None) == (off is None)
-    if on is not None:
-        assert on.gamma == off.gamma
+    s = load_system("paper:3")
+    cert = analyze(s, np.array([[-0.3704, -1.2470]]), 0.5).certificate
+    exact_calls = []
+    real = PaperCondition.negative
+
+    def counting(self, v, F, lk, coef, g2, ops):
+        if ops is EXACT:
+            exact_calls.append(1)
+        return real(self, v, F, lk, coef, g2, ops=ops)
+
+    monkeypatch.setattr(PaperCondition, "negative", counting)
+    assert verify(s, cert).certified and len(exact_calls) == s.n_vertices
+    exact_calls.clear()
+    rep = verify(s, dataclasses.replace(cert, gamma=cert.gamma * 0.5))
+    assert not rep.certified and not exact_calls and any("not negative definite" in r for r in rep.reasons)

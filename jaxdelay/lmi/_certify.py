@@ -17,10 +17,6 @@ from ..types import LKPoint
 from .conditions import Condition, get_condition
 
 
-FLOAT_SKIP = 1e-8  # a γ whose float margin is below −FLOAT_SKIP is not sent to the exact verifier
-# (float rounding of a Jacobi-scaled margin is ~1e-13 here; a wrong skip only costs a bump, never soundness)
-
-
 def certify_values(system: System, controller: dict, vals: dict, h_max: float, d: float | None, gamma_target: float | None,
                    condition, extra: dict | None = None, bumps=(0.0, 1e-9, 1e-7, 1e-5, 1e-3)):
     """Turn solver output into a verified certificate, or say why not.
@@ -43,15 +39,13 @@ def certify_values(system: System, controller: dict, vals: dict, h_max: float, d
         return None, None, [f"minimum γ for this gain is {g_solver:.6g} > {gamma_target:.6g}"]
     point = LKPoint({v.name: vals[v.name] for v in cond.variables()}, g2).symmetrized(
         [v.name for v in cond.variables() if v.symmetric])
-    from ..verification import float_margin, verify
+    from ..verification import verify
 
     extra = {**(extra or {}), "system_sha256": system_sha256(system)}  # the plant this proof is for
     report = None
-    for k, b in enumerate(bumps):
+    for b in bumps:
         g = base * (1 + b) if base > 0 else b or 1e-12
         cert = Certificate.make(cond, h_max, float(d or 0.0) if cond.rate_bound else None, g, controller, point.mats, extra)
-        if k < len(bumps) - 1 and float_margin(system, cert) < -FLOAT_SKIP:
-            continue  # clearly fails in floats: the exact check (the costly part) could not pass either
         report = verify(system, cert)
         if report.certified:
             return cert, report, []
