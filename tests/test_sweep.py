@@ -506,3 +506,28 @@ def test_frozen_norm_is_the_closed_form_bound():
     assert frozen_norm(s, np.zeros((1, 1)), 0.7) == pytest.approx(1.0, rel=1e-6)
     assert frozen_norm(s, np.array([[-1.5]]), 0.7) == pytest.approx(1 / 2.5, rel=1e-6)  # u = F y shifts a by F
     assert frozen_norm(s, np.array([[1.5]]), 0.7) == np.inf
+
+
+def test_downward_offer_is_taken_however_small_the_gain(tmp_path, monkeypatch):
+    """γ* is non-decreasing exactly, not to a tolerance: a smaller h_max whose own certificate is only
+    5e-7 (relative) above the larger h_max's takes that certificate (seen on the Example 1 map:
+    0.10000867 at h_max = 0.2 against 0.10000860 at 0.4, d = 0.25)."""
+    from jaxdelay.lmi.analysis import analyze
+
+    system = load_system("paper:2")
+    g_03 = analyze(system, np.array(F2), 0.3, None).gamma
+
+    def fake_design(system, h_max, d=None, *, controller="sof", nc=None, gamma=None, warm_start=None, **kw):
+        r = analyze(system, np.array(F2), h_max, d, None if h_max > 0.25 else g_03 * (1 + 5e-7))
+        return types.SimpleNamespace(certified=r.certified, gamma=r.gamma, certificate=r.certificate, iterations=1,
+                                     status=r.status, reasons=r.reasons)
+
+    mod = types.ModuleType("jaxdelay.synthesis")
+    mod.design = fake_design
+    monkeypatch.setitem(sys.modules, "jaxdelay.synthesis", mod)
+    spec = write_spec(tmp_path, gain="", grid_h="[0.2, 0.3]", grid_g="[2.03, 2.06, 2.5, 40.0]")
+    summary = run_sweep(load_spec(spec), tmp_path / "o", workers=1, progress=False, plot=False)
+    res = load_result(tmp_path / "o")
+    assert summary.monotone["downward"] >= 1
+    assert res.gamma_star[0, 0] == res.gamma_star[0, 1] == pytest.approx(g_03, rel=1e-12)
+    _assert_monotone(res)

@@ -20,7 +20,9 @@ import dataclasses
 import math
 
 MAX_ROUNDS = 4
-RTOL = 1e-6  # an offer must lower γ* by more than this (relative) to count as an improvement
+RTOL = 1e-6  # an upward offer (a new design) must lower γ* by more than this (relative) to be taken;
+# a downward offer (the same certificate, re-verified) is taken whenever its γ* is lower at all, so the
+# map is non-decreasing exactly, not to a tolerance
 
 
 def make_monotone(spec, store, ex) -> dict:
@@ -85,7 +87,7 @@ def _downward(spec, store) -> int:
                 u = cols.get(key)
                 if u is None or u["gamma_star"] is None or not u.get("certificate"):
                     continue
-                if (own is None or u["gamma_star"] < own * (1 - RTOL)) and (best is None or u["gamma_star"] < best[0]):
+                if (own is None or u["gamma_star"] < own) and (best is None or u["gamma_star"] < best[0]):
                     best = (u["gamma_star"], u["certificate"], key)
             if best is None:
                 continue
