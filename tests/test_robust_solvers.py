@@ -352,8 +352,9 @@ def _step_at_design_point(s, h=0.3):
 
 
 def test_step_falls_back_to_the_chain_when_clarabel_fails(monkeypatch):
-    """A failed direct Clarabel solve hands the same SDP (as a cvxpy problem) to the next solver of
-    the chain: SCS then reaches the direct optimum (1e-3 relative, SCS's accuracy here)."""
+    """A failed direct Clarabel solve hands the same SDP, stated in cvxpy, to the whole chain (the fault
+    stays on, so Clarabel fails there too): SCS then reaches the direct optimum (1e-3 relative, SCS's
+    accuracy here)."""
     s = SMALL
     pl, step = _step_at_design_point(s)
     st, _ = step.solve(["CLARABEL"])
@@ -361,7 +362,8 @@ def test_step_falls_back_to_the_chain_when_clarabel_fails(monkeypatch):
     clean = step.values()["gamma2"]
     inject_direct(monkeypatch, direct_error)
     status, attempts = step.solve(["CLARABEL", "SCS"])
-    assert [a.solver for a in attempts] == ["CLARABEL", "SCS"] and attempts[0].status == "solver_error"
+    assert [a.solver for a in attempts] == ["CLARABEL", "CLARABEL", "SCS"]
+    assert attempts[0].status == attempts[1].status == "solver_error"
     assert status in ("optimal", "optimal_inaccurate")
     assert step.values()["gamma2"] == pytest.approx(clean, rel=1e-3)
 

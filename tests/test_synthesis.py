@@ -296,7 +296,7 @@ def _reference_step(plant, F0, P0, S0, h_max, d, tau, cap, bound_kind, alpha, de
 def test_step_conic_data_matches_cvxpy_statement(spec, rate, bound_kind, decay, gain):
     """The step's conic data (Clarabel directly) and the same SDP stated in cvxpy reach the same optimal
     γ² to 1e-6 relative, at a certified design point (so the step is feasible), and the cvxpy problem the
-    step builds for the solvers after Clarabel (from its own data) solves to the same value too. (Not
+    step builds for the chain after Clarabel fails solves to the same value too. (Not
     Example 1: with gains of order 10⁴ the three statements agree only to about 1e-3 in plant
     coordinates, the solver's accuracy there.) The point is put in the balanced coordinates in which the
     descent solves its steps."""
@@ -327,7 +327,7 @@ def test_step_conic_data_matches_cvxpy_statement(spec, rate, bound_kind, decay, 
     assert status == "optimal" and ref_status == "optimal"
     assert attempts[0].solver == "CLARABEL"
     assert step.values()["gamma2"] == pytest.approx(ref, rel=1e-6)
-    data = step.data()
-    prob, read = step._cvxpy_problem(data)
+    prob, read = step._cvxpy_statement()  # what the chain gets when Clarabel fails on the data
     prob.solve(solver="CLARABEL")
     assert prob.status == "optimal" and prob.value == pytest.approx(ref, rel=1e-6)
+    assert read()["gamma2"] == pytest.approx(ref, rel=1e-6)

@@ -111,10 +111,12 @@ def _clarabel_cones(cones):
 
 def solve_data(data: ConicData, chain: list[str] | None, fallback) -> tuple[str, list[Attempt], np.ndarray | None]:
     """Solve conic data: Clarabel directly (no modelling layer: nothing to canonicalise) when it is first
-    in ``chain``, then the rest of the chain on ``fallback()``, a cvxpy problem of the same data and a
-    function of its variables' values returning x (see :func:`solve`). Returns (status, attempts, x);
-    x is None when no point came back. A clean Clarabel status ends it; an inaccurate one is kept as
-    the candidate if the rest of the chain finds nothing clean."""
+    in ``chain``; when that is not clean, the whole chain (Clarabel included: a different statement can
+    succeed where the data failed) on ``fallback()`` = (a cvxpy statement of the same SDP, a function
+    returning its point) (see :func:`solve`). Returns (status, attempts, point): x (the data's
+    variables) from Clarabel, ``read()``'s value from the fallback, None when no point came back. A
+    clean Clarabel status ends it; an inaccurate one is kept as the candidate if the chain finds nothing
+    clean."""
     import clarabel
     from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
 
@@ -143,7 +145,6 @@ def solve_data(data: ConicData, chain: list[str] | None, fallback) -> tuple[str,
             return status, attempts, x
         if present:
             candidate = (status, x)
-        chain = chain[1:]
     if chain:
         problem, read = fallback()
         status, more = solve(problem, chain)

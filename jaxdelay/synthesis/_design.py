@@ -597,17 +597,19 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOp
     return _dynamics_won(system, r, r2, cert, nd.origin, gamma)
 
 
-H_STEPS = 6  # designs of the continuation in h_max (see _continued_in_h)
+H_STEPS = 6  # steps of the continuation in h_max (see _continued_in_h) ...
+H_DESIGNS = 16  # ... and the most designs it runs (a step that does not certify is halved)
 
 
 def _continued_in_h(system, controller, h_max, d, nc, cond, opts: DesignOptions, count, extra):
     """A continuation in the delay bound, for a norm-optimal controller that does not certify at h_max
     (tuned for constant delays, it may not be for a time-varying one there): certify it at h_max/2,
-    h_max/4 or h_max/8, then design at H_STEPS delay bounds stepping up to h_max, each warm-started from
-    the last (the descent reshapes the controller as the delay grows). Example 3 with n_c = 4: the
-    controller certifies at h_max/4 (γ 0.76 at 0.2 against 2.3 for any static gain) and the
-    continuation ends at h_max = 0.5 with γ 0.87, not collapsed. Returns the design at h_max, or None
-    when no step certifies; ``extra["h_continuation"]`` records (h_max, γ) of every step."""
+    h_max/4 or h_max/8, then step the delay bound up to h_max in H_STEPS steps. At each step the last
+    controller is first certified at the new bound (fixed-controller SDP) and a DOF design descends from
+    that certificate (the descent reshapes the controller as the delay grows); a step at which the last
+    controller does not certify is halved (at most H_DESIGNS designs in all). Returns the design at
+    h_max, or None; ``extra["h_continuation"]`` records (h_max, γ) of every certified step."""
+    from ..types import Controller
     from ._norm_design import certify_controller
 
     for k in (2, 4, 8):
@@ -617,19 +619,37 @@ def _continued_in_h(system, controller, h_max, d, nc, cond, opts: DesignOptions,
             break
     else:
         return None
-    h0, warm, steps = h_max / k, cert, [(h_max / k, cert.gamma)]
+    h, warm, step = h_max / k, cert, (h_max - h_max / k) / H_STEPS
+    steps = [(h, cert.gamma)]
     extra["h_continuation"] = steps
-    for j in range(1, H_STEPS + 1):
-        h = h0 + (h_max - h0) * j / H_STEPS if j < H_STEPS else h_max
-        rj = design(system, h, d, controller="dof", nc=nc, condition=cond, options=opts.with_(
-            warm_start=warm, explore=False, starts=1, dynamics=False, max_iter=opts.budget(30), progress=opts.progress))
+    for _ in range(H_DESIGNS):
+        if h >= h_max or step < (h_max - steps[0][0]) / (H_STEPS * 16):
+            break
+        nxt = min(h + step, h_max)
+        last = Controller.coerce(warm.controller, system.m, system.p)
+        c, _, ns, _ = certify_controller(system, last, nxt, d, cond)
+        count += ns
+        if c is None:
+            step /= 2
+            continue
+        rj = design(system, nxt, d, controller="dof", nc=nc, condition=cond, options=opts.with_(
+            warm_start=c, explore=False, starts=1, dynamics=False, max_iter=opts.budget(30), progress=opts.progress))
         count += rj.solves
-        steps.append((h, rj.gamma if rj.certified else None))
-        if not rj.certified:
-            return None
-        warm = rj
-    warm.solves = count  # every SDP of the design, the continuation's included
-    return warm
+        warm = rj.certificate if rj.certified and rj.gamma < c.gamma else c
+        h = nxt
+        steps.append((h, warm.gamma))
+    if h < h_max:
+        return None
+    out = rj if rj.certified and rj.certificate is warm else _as_result(rj, warm)
+    out.solves = count  # every SDP of the design, the continuation's included
+    return out
+
+
+def _as_result(r, cert):
+    """``r`` with ``cert`` (at the same h_max) as its certified outcome."""
+    r.certified, r.gamma, r.certificate, r.controller, r.status, r.reasons = \
+        True, cert.gamma, cert, cert.controller, "certified", []
+    return r
 
 
 def _dynamics_won(system, r, r2, cert, origin, gamma):

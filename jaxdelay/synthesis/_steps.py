@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from .._system import System
 from ..lmi import _solvers
 from ..lmi._cache import cached
-from ..lmi.analysis import EPS
+from ..lmi.analysis import CVX_OPS, EPS
 from ..lmi.conditions import NUMPY, block_sizes, omega, omega_hat
 from ..lmi.conditions._ops import Ops
 
@@ -188,9 +188,9 @@ class LinearizedStep:
     The step matrix is affine in the unknowns, vec(M) = G x + g (:class:`_AffineMap`, from the one
     LMI builder), so the SDP is written straight into conic form (:class:`~jaxdelay.lmi._solvers.ConicData`)
     with the sparsity of G, and handed to Clarabel without a modelling layer: no canonicalisation, so
-    a new plant, coordinate change or linearisation point costs only the evaluation of G. The rest of
-    the solver chain (SCS, MOSEK) gets a cvxpy problem of the same data, built only when Clarabel
-    fails.
+    a new plant, coordinate change or linearisation point costs only the evaluation of G. When Clarabel
+    fails on that data, the whole chain (Clarabel again, then SCS, MOSEK) gets the step stated in cvxpy
+    by the same builder (:meth:`_cvxpy_statement`), built only then.
     """
 
     def __init__(self, plant: System, rate_bound: bool, gain_bound_kind: str | None = None, eps: float = EPS):
@@ -204,6 +204,8 @@ class LinearizedStep:
         P0, S0 = 0.5 * (P0 + P0.T), 0.5 * (S0 + S0.T)
         self.G = [self.map.columns(plant.vertex(i), F0, P0, S0, 1.0 / (h_max * h_max), 1.0 - (d or 0.0), decay, tau)
                   for i in range(plant.n_vertices)]
+        self.plant = plant
+        self.loaded = (np.asarray(F0, float), P0, S0, 1.0 / (h_max * h_max), 1.0 - (d or 0.0), tau, decay)
         self.gamma2_cap, self.alpha = gamma2_cap, alpha
         self.point = None
 
@@ -245,30 +247,41 @@ class LinearizedStep:
         c[og] = 1.0
         return _solvers.ConicData(c, sp.vstack(rows_A).tocsc(), np.concatenate(b), cones)
 
-    def _cvxpy_problem(self, data):
-        """The same SDP as a cvxpy problem (for the solvers after Clarabel): each cone block is b − A x."""
-        x = cp.Variable(data.A.shape[1], name="x")
-        cons, start = [], 0
-        for kind, k in data.cones:
-            size = k * (k + 1) // 2 if kind == "psd" else k
-            expr = data.b[start:start + size] - data.A[start:start + size] @ x
-            if kind == "psd":
-                rk, sk = _svec(k)
-                unscale = sp.csr_matrix((1.0 / sk, (rk, np.arange(size))), (k * k, size))
-                M = cp.reshape(unscale @ expr, (k, k), order="F")  # upper triangle; mirror it
-                cons.append(M + M.T - cp.diag(cp.diag(M)) >> 0)
-            elif kind == "nonneg":
-                cons.append(expr >= 0)
-            else:
-                cons.append(cp.SOC(expr[0], expr[1:]))
-            start += size
-        return cp.Problem(cp.Minimize(data.c @ x), cons), (lambda: None if x.value is None else np.asarray(x.value, float))
+    def _cvxpy_statement(self):
+        """The same SDP stated in cvxpy by the one builder on cvxpy expressions (``omega_hat`` with the
+        cvxpy ops, constants of this plant): for the solver chain when Clarabel fails on the conic data.
+        A different statement of the same problem, not a copy of its data: on own:4 (n = 5) Clarabel
+        fails on the data at every trust weight and solves this one at some. Returns (problem, read),
+        ``read()`` giving the point as :meth:`values` does."""
+        pl, (F0, P0, S0, h_inv2, omd, tau, decay) = self.plant, self.loaded
+        n, m, p, q, r = pl.n, pl.m, pl.p, pl.q, pl.r
+        F, g2 = cp.Variable((m, p), name="F"), cp.Variable(nonneg=True, name="gamma2")
+        lk = {k: cp.Variable((n, n), symmetric=True, name=k) for k in self.map.names}
+        P, R, S, Q = lk["P"], lk["R"], lk["S"], lk.get("Q")
+        cons = [V >> self.eps * np.eye(n) for V in lk.values()] + [g2 <= self.gamma2_cap]
+        for i in range(pl.n_vertices):
+            v = pl.vertex(i)
+            lin = (omega_hat(v, F0, P, Q, R, S, h_inv2, g2, omd if Q is not None else None, shift=decay, ops=CVX_OPS)
+                   + _gain_part(v, F, P0, S0, decay, CVX_OPS) - _gain_part(v, F0, P0, S0, decay, NUMPY))
+            a, b = remainder_factors(v, P - P0, S - S0, F - F0, n, q, r)
+            M = cp.bmat([[lin, a.T, b.T], [a, -np.eye(m) / tau, _zero(m, m)], [b, _zero(m, m), -tau * np.eye(m)]])
+            cons.append(0.5 * (M + M.T) << -self.eps * np.eye(M.shape[0]))
+        if self.gain_bound_kind == "spectral":
+            cons.append(cp.bmat([[-self.alpha * np.eye(p), F.T], [F, -np.eye(m)]]) << 0)
+        elif self.gain_bound_kind == "trace":
+            cons.append(cp.sum_squares(F) <= self.alpha)
+        val = lambda x: None if x is None or x.value is None else np.array(x.value, float)
+        read = lambda: {"F": val(F), **{k: val(lk.get(k)) for k in "PQRS"},
+                        "gamma2": None if g2.value is None else float(g2.value)}
+        return cp.Problem(cp.Minimize(g2), cons), read
 
     def solve(self, chain=None):
         """Solve the loaded step. Returns (status, attempts); the point is then in :meth:`values`."""
-        data = self.data()
-        status, attempts, x = _solvers.solve_data(data, chain, lambda: self._cvxpy_problem(data))
-        self.point = None if x is None or not np.all(np.isfinite(x)) else self.map.unpack(x)
+        status, attempts, pt = _solvers.solve_data(self.data(), chain, self._cvxpy_statement)
+        if isinstance(pt, np.ndarray):
+            pt = self.map.unpack(pt) if np.all(np.isfinite(pt)) else None
+        ok = pt is not None and all(M is None or np.all(np.isfinite(M)) for k, M in pt.items() if k != "gamma2")
+        self.point = pt if ok and pt["gamma2"] is not None and math.isfinite(pt["gamma2"]) else None
         return status, attempts
 
     def values(self):
