@@ -127,3 +127,24 @@ def test_example3_dof4_by_continuation_in_h_beats_the_static_gains():
     lb = max(float(hinf_norm(*closed_loop(pl.vertex(i), F), h)) for i in range(pl.n_vertices)
              for h in np.linspace(0.0, 0.5, 6))
     assert lb <= r.gamma * (1 + 1e-6)
+
+
+def test_shipped_example3_dynamic_controller_certificate():
+    """The certificate `jaxdelay design paper:3 --hmax 0.5 --controller dof --nc 4 --dynamics` produced
+    (shipped in data/certificates): the exact verifier accepts it, the controller is dynamic (B_c, C_c
+    ≠ 0), and its γ is below 1.0 and not below the constant-delay H∞ norm of its own loop (an
+    independent lower bound) at delays in [0, 0.5]."""
+    from pathlib import Path
+    from jaxdelay import closed_loop, hinf_norm, load_system
+    from jaxdelay.certificate import load_certificate
+    from jaxdelay.verification import verify
+
+    s = load_system("paper:3")
+    c = load_certificate(Path(__file__).resolve().parents[1] / "jaxdelay" / "data" / "certificates" / "paper3_dof4_dynamic.json")
+    assert c.condition == "corollary2" and c.h_max == 0.5 and c.gamma < 1.0
+    assert verify(s, c).certified
+    ctl = c.controller
+    assert np.asarray(ctl["Ac"]).shape == (4, 4) and np.abs(ctl["Bc"]).max() > 1 and np.abs(ctl["Cc"]).max() > 1
+    pl, F = c.plant(s), c.gain()
+    lb = max(float(hinf_norm(*closed_loop(pl.vertex(i), F), h)) for i in range(pl.n_vertices) for h in (0.0, 0.25, 0.5))
+    assert 0.25 < lb <= c.gamma * (1 + 1e-6)
