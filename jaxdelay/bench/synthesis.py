@@ -27,6 +27,19 @@ TITLE = ("synthesis (issues 4, 12): default method vs Algorithm 1 on the paper's
 GOLDEN = 0.5 * (5 ** 0.5 - 1)
 
 
+SIM_DT = 1e-2  # the step of the adversarial simulation (batched.simulated_gain's default)
+
+
+def _stiffness(system, F, dt) -> float:
+    """dt times the largest |λ| of the delay-free closed loop over the vertices (Heun needs it ≲ 1)."""
+    import numpy as np
+    from .._system import closed_loop
+
+    F = np.asarray(F, float)
+    return dt * max(float(np.abs(np.linalg.eigvals(np.asarray(closed_loop(system.vertex(i), F).A))).max())
+                    for i in range(system.n_vertices))
+
+
 def run(sizes, quick):
     yield from _paper_rows(quick)
     yield from own_rows(quick)
@@ -186,14 +199,17 @@ def own_rows(quick):
         else:
             g_scan, F_scan, n_scan = multistart_best(s, h, d, F, starts=2 if quick else 3, maxfev=15 if quick else 30)
         lb = frozen_norm(s, F, h) if F is not None else float("nan")
-        sim = float(np.asarray(simulated_gain(s, np.asarray(F, float), h, d, T=10.0 if quick else 20.0).gain)) \
-            if F is not None else float("nan")
+        stiff = _stiffness(s, F, SIM_DT) if F is not None else 0.0
+        # Heun at SIM_DT diverges when dt·|λ| of the fastest mode is large: no bound then, said so
+        sim = float(np.asarray(simulated_gain(s, np.asarray(F, float), h, d, T=10.0 if quick else 20.0, dt=SIM_DT).gain)) \
+            if F is not None and stiff <= 1.0 else float("nan")
+        sim_text = f"{sim:.5g}" if F is None or stiff <= 1.0 else f"not computed (stiff loop: dt·|λ|max = {stiff:.3g} > 1)"
         g_best = min(g_scan, r.gamma if r.certified else float("inf"))
         gap = 100 * (r.gamma / g_best - 1) if r.certified and np.isfinite(g_best) else float("nan")
         conv = (r.convergence or {}).get("text", "")
         note = (f"{name} n={s.n} vertices={s.n_vertices} {r.condition} h_max={h:g}" + ("" if d is None else f" d={d:g}") +
                 f": design γ {r.gamma:.6g} (F = {_fmt(F)}), best scanned γ {g_scan:.6g} (F = {_fmt(F_scan)}, "
-                f"{n_scan} SDPs), gap {gap:.3g} %; lower bounds: frozen H∞ {lb:.5g}, simulated {sim:.5g}; "
+                f"{n_scan} SDPs), gap {gap:.3g} %; lower bounds: frozen H∞ {lb:.5g}, simulated {sim_text}; "
                 f"{r.iterations} it, {r.sdp_solves} SDPs, {t_def:.1f} s wall / {cpu:.1f} s CPU; {conv}")
         yield {"function": f"design {name}", "size": s.n, "jax_s": t_def, "loop_s": None, "numpy_s": None,
                "gamma": r.gamma, "gamma_scan": g_scan, "F_scan": None if F_scan is None else np.ravel(F_scan).tolist(), "gap_pct": gap, "lower_bound": lb,
