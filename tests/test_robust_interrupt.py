@@ -179,9 +179,11 @@ def test_killed_writer_never_leaves_a_partial_certificate(tmp_path, cert3, sig):
 def test_design_cli_interrupted_writes_nothing(tmp_path):
     """SIGINT to a running ``jaxdelay design --out``: exit 130, no certificate, no temporary file."""
     out = tmp_path / "c.json"
-    cmd = [sys.executable, "-m", "jaxdelay", "design", "paper:3", "--hmax", "0.5", "--out", str(out)]
+    # Example 1 (about 20 s): paper:3's design now takes about as long as the 6 s waited here, and an
+    # interrupt that lands after its result is written is not this test's case
+    cmd = [sys.executable, "-m", "jaxdelay", "design", "paper:1", "--hmax", "1.21", "--d", "0.5", "--out", str(out)]
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    time.sleep(6.0)  # imports and the first SDPs; a design of paper:3 takes far longer than this
+    time.sleep(6.0)  # imports and the first SDPs
     if p.poll() is not None:
         pytest.skip("design finished before it could be interrupted")
     os.kill(p.pid, signal.SIGINT)
