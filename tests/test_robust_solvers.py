@@ -55,6 +55,10 @@ def inject(monkeypatch, fault, solvers=None):
         return fault(self, name, real)
 
     monkeypatch.setattr(cp.Problem, "solve", fake)
+    # SCS is called through cvxpy's get_problem_data / solve_via_data (to see its SIGINT status): route
+    # it through the patched Problem.solve so that its faults are injected too
+    from jaxdelay.lmi import _solvers
+    monkeypatch.setattr(_solvers, "_solve_scs", lambda problem, **kw: problem.solve(solver="SCS", **kw))
     return calls
 
 
@@ -378,3 +382,22 @@ def test_step_lie_is_caught_by_the_float_check(monkeypatch, fault):
     step.solve(["CLARABEL"])
     v = step.values()
     assert v["gamma2"] is None or not strictly_feasible(pl, v, 0.3, None)
+
+
+def test_an_interrupt_scs_caught_is_raised_again(monkeypatch):
+    """SCS catches SIGINT during a solve with its own handler and returns status −5 (cvxpy: a solver
+    error), so Python's handler never runs: the interrupt is raised again, with the program's flag set,
+    instead of becoming a failed solve that the design steps past (seen: an interrupted design exited 0)."""
+    from cvxpy.reductions.solvers.conic_solvers.scs_conif import SCS
+    from jaxdelay import _interrupt
+    from jaxdelay.lmi import _solvers
+
+    monkeypatch.setattr(SCS, "solve_via_data", lambda self, *a, **k: {"info": {"status_val": -5, "status": "interrupted"}})
+    x = cp.Variable()
+    prob = cp.Problem(cp.Minimize(x), [x >= 1])
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            _solvers.solve(prob, ["SCS"])
+        assert _interrupt.pending()
+    finally:
+        _interrupt._pending = False

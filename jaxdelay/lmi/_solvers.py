@@ -46,6 +46,26 @@ class Attempt:
     error: str | None = None
 
 
+SCS_SIGINT = -5  # SCS's status when a SIGINT arrived during its solve
+
+
+def _solve_scs(problem: cp.Problem, **opts) -> None:
+    """``problem.solve(solver="SCS")``, through cvxpy's three documented steps so that SCS's own status is
+    seen: SCS catches SIGINT during a solve with a handler of its own (Python's never runs) and returns
+    status −5, which cvxpy reports as a solver error. That interrupt is the user's: it is re-raised as
+    ``KeyboardInterrupt`` with the program's flag set (:mod:`jaxdelay._interrupt`)."""
+    from .. import _interrupt
+
+    data, chain, inverse = problem.get_problem_data(cp.SCS, **{k: v for k, v in opts.items() if k in ("canon_backend",)})
+    solver_opts = {k: v for k, v in opts.items() if k != "canon_backend"}
+    raw = chain.solver.solve_via_data(data, False, False, solver_opts)
+    info = raw.get("info", {}) if isinstance(raw, dict) else {}
+    if info.get("status_val", info.get("statusVal")) == SCS_SIGINT:
+        _interrupt._pending = True
+        raise KeyboardInterrupt
+    problem.unpack_results(raw, chain, inverse)
+
+
 def solve(problem: cp.Problem, chain: list[str] | None = None, *, accept_inaccurate: bool = True, **kw) -> tuple[str, list[Attempt]]:
     """Solve, falling back along ``chain`` on failure. Returns (final status, attempts).
 
@@ -64,7 +84,10 @@ def solve(problem: cp.Problem, chain: list[str] | None = None, *, accept_inaccur
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                problem.solve(solver=name, **SOLVER_OPTIONS.get(name, {}), **kw)
+                if name == "SCS":
+                    _solve_scs(problem, **SOLVER_OPTIONS["SCS"], **kw)
+                else:
+                    problem.solve(solver=name, **SOLVER_OPTIONS.get(name, {}), **kw)
             status = problem.status
             err = None
         except (cp.error.SolverError, ArithmeticError, ValueError) as e:
