@@ -417,14 +417,13 @@ def test_synthesis_map_same_on_dask(tmp_path, monkeypatch):
     assert (tmp_path / "w1" / "points.csv").read_text() == (tmp_path / "dask" / "points.csv").read_text()
 
 
-def test_neighbour_certificate_is_pulled_down(tmp_path, monkeypatch):
-    """A worse design at the smaller h_max is replaced by the larger h_max's certificate, re-verified
-    there (the same matrices are a certificate at every smaller h_max): γ* becomes non-decreasing."""
+def _map_with_gamma_at_02(tmp_path, monkeypatch, gamma_02):
+    """A two-column map (h_max 0.2, 0.3) of F2 whose "design" is a fixed-gain analysis: min γ at 0.3,
+    only feasibility at ``gamma_02`` at 0.2 (a poorer certificate there). Returns (summary, result)."""
     from jaxdelay.lmi.analysis import analyze
 
     def fake_design(system, h_max, d=None, *, controller="sof", nc=None, gamma=None, warm_start=None, **kw):
-        # at h_max = 0.2 a poor certificate: the same gain, but only feasibility at γ = 5 asked for
-        r = analyze(system, np.array(F2), h_max, d, None if h_max > 0.25 else 5.0)
+        r = analyze(system, np.array(F2), h_max, d, None if h_max > 0.25 else gamma_02)
         return types.SimpleNamespace(certified=r.certified, gamma=r.gamma, certificate=r.certificate, iterations=1,
                                      status=r.status, reasons=r.reasons)
 
@@ -433,7 +432,15 @@ def test_neighbour_certificate_is_pulled_down(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "jaxdelay.synthesis", mod)
     spec = write_spec(tmp_path, gain="", grid_h="[0.2, 0.3]", grid_g="[2.03, 2.06, 2.5, 40.0]")
     summary = run_sweep(load_spec(spec), tmp_path / "o", workers=1, progress=False, plot=False)
-    res = load_result(tmp_path / "o")
+    return summary, load_result(tmp_path / "o")
+
+
+def test_neighbour_certificate_is_pulled_down(tmp_path, monkeypatch):
+    """A worse design at the smaller h_max is replaced by the larger h_max's certificate, re-verified
+    there (the same matrices are a certificate at every smaller h_max): γ* becomes non-decreasing."""
+    from jaxdelay.lmi.analysis import analyze
+
+    summary, res = _map_with_gamma_at_02(tmp_path, monkeypatch, 5.0)
     system = load_system("paper:2")
     g_03 = analyze(system, np.array(F2), 0.3, None).gamma
     assert res.gamma_star[0, 0] <= g_03 * (1 + 1e-9) < 5.0     # the h_max = 0.3 certificate serves 0.2
@@ -514,20 +521,8 @@ def test_downward_offer_is_taken_however_small_the_gain(tmp_path, monkeypatch):
     0.10000867 at h_max = 0.2 against 0.10000860 at 0.4, d = 0.25)."""
     from jaxdelay.lmi.analysis import analyze
 
-    system = load_system("paper:2")
-    g_03 = analyze(system, np.array(F2), 0.3, None).gamma
-
-    def fake_design(system, h_max, d=None, *, controller="sof", nc=None, gamma=None, warm_start=None, **kw):
-        r = analyze(system, np.array(F2), h_max, d, None if h_max > 0.25 else g_03 * (1 + 5e-7))
-        return types.SimpleNamespace(certified=r.certified, gamma=r.gamma, certificate=r.certificate, iterations=1,
-                                     status=r.status, reasons=r.reasons)
-
-    mod = types.ModuleType("jaxdelay.synthesis")
-    mod.design = fake_design
-    monkeypatch.setitem(sys.modules, "jaxdelay.synthesis", mod)
-    spec = write_spec(tmp_path, gain="", grid_h="[0.2, 0.3]", grid_g="[2.03, 2.06, 2.5, 40.0]")
-    summary = run_sweep(load_spec(spec), tmp_path / "o", workers=1, progress=False, plot=False)
-    res = load_result(tmp_path / "o")
+    g_03 = analyze(load_system("paper:2"), np.array(F2), 0.3, None).gamma
+    summary, res = _map_with_gamma_at_02(tmp_path, monkeypatch, g_03 * (1 + 5e-7))
     assert summary.monotone["downward"] >= 1
     assert res.gamma_star[0, 0] == res.gamma_star[0, 1] == pytest.approx(g_03, rel=1e-12)
     _assert_monotone(res)
