@@ -254,17 +254,14 @@ class LinearizedStep:
         fails on the data at every trust weight and solves this one at some. Returns (problem, read),
         ``read()`` giving the point as :meth:`values` does."""
         pl, (F0, P0, S0, h_inv2, omd, tau, decay) = self.plant, self.loaded
-        n, m, p, q, r = pl.n, pl.m, pl.p, pl.q, pl.r
+        n, m, p = pl.n, pl.m, pl.p
         F, g2 = cp.Variable((m, p), name="F"), cp.Variable(nonneg=True, name="gamma2")
         lk = {k: cp.Variable((n, n), symmetric=True, name=k) for k in self.map.names}
         P, R, S, Q = lk["P"], lk["R"], lk["S"], lk.get("Q")
         cons = [V >> self.eps * np.eye(n) for V in lk.values()] + [g2 <= self.gamma2_cap]
         for i in range(pl.n_vertices):
-            v = pl.vertex(i)
-            lin = (omega_hat(v, F0, P, Q, R, S, h_inv2, g2, omd if Q is not None else None, shift=decay, ops=CVX_OPS)
-                   + _gain_part(v, F, P0, S0, decay, CVX_OPS) - _gain_part(v, F0, P0, S0, decay, NUMPY))
-            a, b = remainder_factors(v, P - P0, S - S0, F - F0, n, q, r)
-            M = cp.bmat([[lin, a.T, b.T], [a, -np.eye(m) / tau, _zero(m, m)], [b, _zero(m, m), -tau * np.eye(m)]])
+            M = step_matrix(pl.vertex(i), F0, P0, S0, (P, Q, R, S), F, h_inv2, g2, omd if Q is not None else None, decay,
+                            tau, ops=CVX_OPS)
             cons.append(0.5 * (M + M.T) << -self.eps * np.eye(M.shape[0]))
         if self.gain_bound_kind == "spectral":
             cons.append(cp.bmat([[-self.alpha * np.eye(p), F.T], [F, -np.eye(m)]]) << 0)
