@@ -28,7 +28,7 @@ FORMAT = "jaxdelay.certificate/1"
 KNOWN_EXTRA = frozenset({"solver", "status", "coordinates", "timings", "margins", "iterations", "method", "lambda",
                          "h_history", "h_upper_tried", "sof_gamma", "sof_iterations", "system_sha256", "system",
                          "name", "description", "notes", "gamma_solver", "wall_time", "created", "version",
-                         "source", "paper_iterations", "proof", "from_h_max", "refined"})
+                         "source", "paper_iterations", "proof", "from_h_max", "refined", "embedding"})
 CONDITIONS = ("theorem1", "corollary1", "theorem2", "corollary2")  # the paper's; further families: lmi.conditions
 
 

@@ -138,9 +138,41 @@ class Condition(abc.ABC):
         shift : optional decay-rate shift λ: −λP is added to the x(t) block (Algorithm 1's Σ/Ψ).
         """
 
+    # -- embedding ------------------------------------------------------------------------------
+    def level(self) -> int | None:
+        """Place in the chain Jensen (the paper's, −1) ⊂ Bessel–Legendre order 0 ⊂ order 1 ⊂ … that
+        :meth:`embed` maps along; None for a family outside it."""
+        return None
+
+    def embed(self, lk, source: "Condition", *, h_max: float, delta: float) -> dict | None:
+        """LK matrices of this condition built from a certificate ``lk`` of the weaker ``source``, no solver.
+
+        ``delta`` > 0 sizes the new blocks (relative to S; small enough keeps the LMI strict: callers try a
+        ladder and keep the first the exact verifier accepts). None when this condition does not contain
+        ``source`` (another controller kind, a rate-bounded source for an any-rate target, a stronger
+        source). Default: only the condition itself, with an any-rate source's certificate given Q = δ·S.
+        """
+        if source.with_rate(self.rate_bound) != self or (source.rate_bound and not self.rate_bound):
+            return None
+        return _with_rate_terms(self, lk, source, delta)
+
     def proof_notes(self) -> list[str]:
         """What the vertex checks prove beyond the obvious (e.g. convexity in h(t)), for reports."""
         return []
+
+
+def _with_rate_terms(target: Condition, lk, source: Condition, delta: float) -> dict:
+    """``lk`` (as float arrays) with the Q term the target's rate setting needs: an any-rate certificate
+    holds for the rate-bounded form with Q = δ·S (Q adds δ(x₀'Sx₀ − (1−d) x₁'Sx₁): a perturbation of
+    order δ of a strict LMI)."""
+    import numpy as np
+
+    out = {k: np.asarray(v, float) for k, v in lk.items() if v is not None}
+    if not source.rate_bound:
+        out.pop("Q", None)
+        if target.rate_bound:
+            out["Q"] = delta * out["S"]
+    return out
 
 
 _FAMILIES: dict[str, type[Condition]] = {}

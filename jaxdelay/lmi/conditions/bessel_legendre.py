@@ -45,9 +45,19 @@ returned adds the Schur rows of h_M² ẋ'(S+U)ẋ (block −(S+U)/h_M², as in 
 (block −I). All h_M-dependence enters through the coefficients h_M⁻¹ (in ξ̇) and h_M⁻² (each its
 own cvxpy Parameter: products of parameters are not DPP) and 1 − d.
 
-Embedding. N = 0 with X = 0 is exactly Parlakci's Corollary 1 / Theorem 1 matrix Ω̂ (same block
-order), so ``bessel-legendre-0`` ⊇ ``corollary1``. Order N + 1 contains order N up to the
-strictness margin: P ⊕ δI, X ⊕ 0, U = δ'I (N = 1 → 2), L = 0 keep the LMI strict for δ, δ' small.
+Embedding (:meth:`BesselLegendreCondition.embed`, no solver). N = 0 with X = 0 is exactly
+Parlakci's Corollary 1 / Theorem 1 matrix Ω̂ (same block order [x₀, x₁, x₂, w, S row, z]; the RCC
+block is diag(S, S) ≻ 0), so ``bessel-legendre-0`` ⊇ ``corollary1`` (``theorem1`` with Q kept).
+Order N + 1 contains order N (:func:`lift_order`): the new ξ block m_N gets P ⊕ p_N, X ⊕ 0 (for
+0 → 1: the Wirtinger parts Ω_1 of η_a, η_b are weighted by 0), U = δS for 1 → 2 (for N ≥ 2 the
+old U is kept: order N + 1's bound of U is order N's minus (2N+3)Ω_{N+1}'UΩ_{N+1} ⪯ 0), L ⊕ 0.
+With p_N = 0 and U = 0 the new matrix is the old one (on the old variables) minus a positive
+semidefinite form that is definite in the new variables (12 S on m_a, m_b for 0 → 1;
+(2N+3)(2(2N+1))² U on m_N for N ≥ 2), hence negative definite; p_N > 0 (P ≻ 0) and U ≻ 0 are
+perturbations of order δ. p_N = δ h_M S (δ h_M U for N ≥ 2; 0.1 δ h_M S for 1 → 2, where the
+cross term δ h_M⁻¹ p_N must stay below the new diagonal δ·180 S), so the new cross terms are δ·S
+in the scaled ξ: δ is relative to S, and the caller keeps the first δ of a decade ladder that the
+exact verifier accepts.
 """
 from __future__ import annotations
 
@@ -58,7 +68,7 @@ import numpy as np
 
 from ..._system import closed_loop
 from ...errors import InputError
-from ._base import Condition, LKVar, parse_order, register
+from ._base import Condition, LKVar, _with_rate_terms, parse_order, register
 from ._ops import NUMPY
 
 
@@ -182,6 +192,27 @@ def bl_matrix(vertex, F, lk, coef, gamma2, alpha: int, N: int, rate_bound: bool,
     return M
 
 
+def lift_order(lk: dict, N: int, h_max: float, delta: float) -> dict:
+    """An order-N certificate's LK matrices (floats) as order N + 1's (module docstring, Embedding)."""
+    S = lk["S"]
+    n = S.shape[0]
+    Z = np.zeros((n, n))
+    out = dict(lk)
+    if N == 0:
+        out["X"] = np.block([[lk["X"], Z], [Z, Z]])
+        new = delta * h_max * S
+    elif N == 1:
+        out["U"], out["L"] = delta * S, np.zeros((7 * n, n))
+        new = 0.1 * delta * h_max * S
+    else:
+        out["L"] = np.vstack([lk["L"], Z])
+        new = delta * h_max * lk["U"]
+    P = lk["P"]
+    C = np.zeros((P.shape[0], n))
+    out["P"] = np.block([[P, C], [C.T, new]])
+    return out
+
+
 @register
 @dataclasses.dataclass(frozen=True)
 class BesselLegendreCondition(Condition):
@@ -230,6 +261,22 @@ class BesselLegendreCondition(Condition):
     def positive(self, lk, ops):
         out = [(v.name, lk[v.name]) for v in self.variables() if v.positive]
         return out + [("RCC", rcc_matrix(self.order, lk["S"], lk["X"], ops))]
+
+    def level(self):
+        return self.order
+
+    def embed(self, lk, source, *, h_max, delta):
+        """``source``'s certificate (the paper's, or Bessel–Legendre of order ≤ N) as order N's: X = 0
+        from Jensen, then :func:`lift_order` once per order (module docstring, Embedding)."""
+        lev = source.level()
+        if lev is None or lev > self.order or source.dof != self.dof or (source.rate_bound and not self.rate_bound):
+            return None
+        out = _with_rate_terms(self, lk, source, delta)
+        if lev < 0:
+            out["X"] = np.zeros_like(out["S"])
+        for N in range(max(lev, 0), self.order):
+            out = lift_order(out, N, h_max, delta)
+        return {v.name: out[v.name] for v in self.variables()}
 
     def alphas(self) -> tuple[int, ...]:
         """The endpoints checked: the matrix does not depend on α for N = 0."""

@@ -144,6 +144,9 @@ class PaperCondition(Condition):
     def coefficient_signs(self):
         return {"h_inv2": True, "one_minus_d": False}
 
+    def level(self):
+        return -1  # Jensen on the whole window: contained in bessel-legendre-0 (X = 0)
+
     def negative(self, vertex, F, lk, coef, gamma2, *, shift=None, ops=NUMPY):
         Q = lk.get("Q") if self.rate_bound else None
         return [("Omega", omega_hat(vertex, F, lk["P"], Q, lk["R"], lk["S"], coef["h_inv2"], gamma2,
