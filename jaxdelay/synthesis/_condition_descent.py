@@ -25,26 +25,58 @@ import numpy as np
 from .._system import augment
 from ..certificate import dof_controller, sof_controller
 from ..lmi import _solvers
-from ..lmi.analysis import CVX_OPS, EPS, lmi_ge, lmi_le, solve_fixed_gain
+from ..lmi._embed import embed_certificate
+from ..lmi.analysis import (CVX_OPS, EPS, back_transform, balancing_transform, condition_number, lmi_ge, lmi_le,
+                            solve_fixed_gain, transform_system)
 from ..lmi.conditions import NUMPY, Condition
 from ..types import SolveCount
 from ._options import DesignOptions
 from ._result import DesignResult
 
+BALANCE_KAPPA = 1e4  # κ(P_x) above which the SDPs near a certificate are solved in its balanced coordinates
 PROX = 1e-3  # weight of the proximal term ‖X − X₀‖²/scale: keeps the LK matrices near the point the step linearises at
 
 
-def _certify(system, plant, F, dof, h_max, d, cond, count: SolveCount, gamma=None):
-    """The fixed-gain certificate of ``F`` under ``cond`` (or None); its SDPs are added to ``count``."""
+def _certify(system, plant, F, dof, h_max, d, cond, count: SolveCount, gamma=None, T=None):
+    """The fixed-gain certificate of ``F`` under ``cond`` (or None), its first SDP in the coordinates
+    x = T x̃ (None: the user's); its SDPs are added to ``count``."""
     ctrl = dof_controller(F, system.m, system.p) if dof else sof_controller(F)
-    out = solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, chain=["CLARABEL"])
+    out = solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, chain=["CLARABEL"], T=T)
     count += out.count
     return out.cert
 
 
-def linearised_step(plant, cond: Condition, F0, X0: dict, g2_0: float, h_max, d, rho: float, count: SolveCount | None = None):
-    """One SDP of the module docstring (added to ``count``). Returns the proposed gain (or None when the
-    solver fails)."""
+def balance_from(cert, plant):
+    """T = P₀^{-1/2} of a certificate's x(t) block when it is ill-conditioned (κ > 10⁴, the re-balancing
+    threshold of :func:`~jaxdelay.lmi.analysis.solve_fixed_gain`), else None: the coordinates in which
+    the SDPs near this certificate are solved (:mod:`jaxdelay.lmi._balancing`; Example 1's gains of order
+    10⁴ are solvable only there)."""
+    P = np.asarray(cert.P, float)[:plant.n, :plant.n]
+    return balancing_transform(P) if condition_number(P) > BALANCE_KAPPA else None
+
+
+def embedded_start(system, plant, cert, dof, h_max, d, cond, count: SolveCount):
+    """Starts under ``cond`` from a certificate of a weaker condition: the certificate itself embedded
+    (:func:`jaxdelay.lmi._embed.embed_certificate`, same γ, no solver) and the fixed-gain SDP of its gain
+    solved in the coordinates the embedded P balances. Returns [(certificate, origin)], best first."""
+    emb = embed_certificate(system, cert, cond, d=d)
+    if emb is None:
+        return []
+    out = [(emb[0], f"{cert.condition} certificate embedded (γ {cert.gamma:.6g}, δ {emb[0].extra['embedding']['delta']:g})")]
+    T = balance_from(emb[0], plant)
+    c = None if T is None else _certify(system, plant, cert.gain(), dof, h_max, d, cond, count, T=T)
+    if c is not None:
+        out.append((c, f"fixed-gain SDP balanced on the embedded {cert.condition} certificate"))
+    return sorted(out, key=lambda x: x[0].gamma)
+
+
+def linearised_step(plant, cond: Condition, F0, X0: dict, g2_0: float, h_max, d, rho: float, count: SolveCount | None = None,
+                    T=None):
+    """One SDP of the module docstring (added to ``count``), in the coordinates x = T x̃ when ``T`` is given
+    (plant and X0 mapped there; F is the same in every coordinates). Returns the proposed gain (or None
+    when the solver fails)."""
+    if T is not None:
+        plant, X0 = transform_system(plant, T), back_transform(X0, np.linalg.inv(T))
     n = plant.n
     coef = cond.coefficients(h_max, d if cond.rate_bound else None, NUMPY)
     lk = {v.name: cp.Variable(v.shape(n), symmetric=v.symmetric, name=v.name) for v in cond.variables()}
@@ -79,10 +111,11 @@ def descend_condition(system, plant, dof, cert, h_max, d, cond, *, max_iter=12, 
             break
         F0 = best.gain()
         X0 = {v.name: np.asarray(best.lk[v.name], float) for v in cond.variables()}
-        Fn = linearised_step(plant, cond, F0, X0, best.gamma ** 2, h_max, d, rho, solves)
+        T = balance_from(best, plant)
+        Fn = linearised_step(plant, cond, F0, X0, best.gamma ** 2, h_max, d, rho, solves, T=T)
         c = None
         if Fn is not None and np.linalg.norm(Fn - F0) > 1e-12:
-            c = _certify(system, plant, Fn, dof, h_max, d, cond, solves)
+            c = _certify(system, plant, Fn, dof, h_max, d, cond, solves, T=T)
         ok = c is not None and c.gamma < best.gamma * (1 - tol)
         log.append({"phase": "condition-descent", "iteration": it + 1, "gamma": c.gamma if c else None, "accepted": ok, "rho": rho})
         if progress:
@@ -121,12 +154,15 @@ def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=
     wF = _warm_gain(opts.warm_start, dof, nc)
     c = None if wF is None else _certify(system, plant, wF, dof, h_max, d, cond, solves)
     cands = [] if c is None else [(c, "warm start")]
+    wc = getattr(opts.warm_start, "certificate", opts.warm_start)
+    if wF is not None and wc.h_max == h_max and wc.condition != cond.name:
+        cands += embedded_start(system, plant, wc, dof, h_max, d, cond, solves)
     if opts.explore or not cands:
         c, base_log, base_notes = _paper_condition_start(system, plant, h_max, d, cond, dict(controller=controller, nc=nc),
                                                          opts, solves)
         log += base_log
         notes += base_notes
-        cands += [] if c is None else [c]
+        cands += c
     if not cands:
         return DesignResult(False, None, h_max, d, None, 0, [], "infeasible_start", time.perf_counter() - t0, None,
                             [f"no starting gain could be certified under {cond.name} at this h_max"], "default", cond.name,
@@ -144,8 +180,8 @@ def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=
 
 def _paper_condition_start(system, plant, h_max, d, cond, problem: dict, opts: DesignOptions, solves: SolveCount):
     """The paper-condition design (``problem``: controller, nc; run with ``opts``) and its gain certified
-    under ``cond``. Returns ((certificate, origin) or None, the design's log, notes); every SDP is added
-    to ``solves``."""
+    under ``cond`` (the fixed-gain SDP's, and :func:`embedded_start`'s). Returns ([(certificate, origin)],
+    the design's log, notes); every SDP is added to ``solves``."""
     from ._design import design
 
     dof = problem["controller"] == "dof"
@@ -157,8 +193,7 @@ def _paper_condition_start(system, plant, h_max, d, cond, problem: dict, opts: D
         notes.append("paper-condition start with the dynamics-started DOF design: "
                      + (f"γ {g:.6g} under {base.condition}" if g is not None else "no certified dynamic controller"))
     if base.certificate is None:
-        return None, base.log, notes
+        return [], base.log, notes
     c = _certify(system, plant, base.certificate.gain(), dof, h_max, d, cond, solves)
-    if c is None:
-        return None, base.log, notes
-    return (c, f"{base.condition} design (γ {base.certificate.gamma:.6g} under it)"), base.log, notes
+    out = [] if c is None else [(c, f"{base.condition} design (γ {base.certificate.gamma:.6g} under it)")]
+    return out + embedded_start(system, plant, base.certificate, dof, h_max, d, cond, solves), base.log, notes
