@@ -26,14 +26,13 @@ from .._system import augment
 from ..certificate import dof_controller, sof_controller
 from ..lmi import _solvers
 from ..lmi._embed import embed_certificate
-from ..lmi.analysis import (CVX_OPS, EPS, back_transform, balancing_transform, condition_number, lmi_ge, lmi_le,
+from ..lmi.analysis import (CVX_OPS, EPS, back_transform, balancing_transform, certify_values, lmi_ge, lmi_le,
                             solve_fixed_gain, transform_system)
 from ..lmi.conditions import NUMPY, Condition
 from ..types import SolveCount
 from ._options import DesignOptions
 from ._result import DesignResult
 
-BALANCE_KAPPA = 1e4  # κ(P_x) above which the SDPs near a certificate are solved in its balanced coordinates
 PROX = 1e-3  # weight of the proximal term ‖X − X₀‖²/scale: keeps the LK matrices near the point the step linearises at
 
 
@@ -47,62 +46,94 @@ def _certify(system, plant, F, dof, h_max, d, cond, count: SolveCount, gamma=Non
 
 
 def balance_from(cert, plant):
-    """T = P₀^{-1/2} of a certificate's x(t) block when it is ill-conditioned (κ > 10⁴, the re-balancing
-    threshold of :func:`~jaxdelay.lmi.analysis.solve_fixed_gain`), else None: the coordinates in which
-    the SDPs near this certificate are solved (:mod:`jaxdelay.lmi._balancing`; Example 1's gains of order
-    10⁴ are solvable only there)."""
+    """T = P₀^{-1/2} of a certificate's x(t) block (P̃₀ = I): the coordinates in which the SDPs near this
+    certificate are solved (:mod:`jaxdelay.lmi._balancing`; as in the paper-condition descent,
+    :mod:`jaxdelay.synthesis._default`, which Example 1's gains of order 10⁴ need)."""
     P = np.asarray(cert.P, float)[:plant.n, :plant.n]
-    return balancing_transform(P) if condition_number(P) > BALANCE_KAPPA else None
+    return balancing_transform(P)
 
 
 def embedded_start(system, plant, cert, dof, h_max, d, cond, count: SolveCount):
     """Starts under ``cond`` from a certificate of a weaker condition: the certificate itself embedded
-    (:func:`jaxdelay.lmi._embed.embed_certificate`, same γ, no solver) and the fixed-gain SDP of its gain
-    solved in the coordinates the embedded P balances. Returns [(certificate, origin)], best first."""
+    (:func:`jaxdelay.lmi._embed.embed_certificate`, same γ, no solver), its gain's γ re-minimised from
+    there (:func:`polish`), and the fixed-gain SDP of its gain solved in the coordinates the embedded P
+    balances. Returns [(certificate, origin)] of those verified, best first."""
     emb = embed_certificate(system, cert, cond, d=d)
     if emb is None:
         return []
     out = [(emb[0], f"{cert.condition} certificate embedded (γ {cert.gamma:.6g}, δ {emb[0].extra['embedding']['delta']:g})")]
-    T = balance_from(emb[0], plant)
-    c = None if T is None else _certify(system, plant, cert.gain(), dof, h_max, d, cond, count, T=T)
+    c = polish(system, plant, dof, emb[0], h_max, d, cond, count)
+    if c is not emb[0]:
+        out.append((c, f"{cert.condition} certificate embedded, its gain re-solved under {cond.name} (proximal fixed-gain SDP)"))
+    c = _certify(system, plant, cert.gain(), dof, h_max, d, cond, count, T=balance_from(emb[0], plant))
     if c is not None:
         out.append((c, f"fixed-gain SDP balanced on the embedded {cert.condition} certificate"))
     return sorted(out, key=lambda x: x[0].gamma)
 
 
 def linearised_step(plant, cond: Condition, F0, X0: dict, g2_0: float, h_max, d, rho: float, count: SolveCount | None = None,
-                    T=None):
+                    T=None, eps: float = EPS):
     """One SDP of the module docstring (added to ``count``), in the coordinates x = T x̃ when ``T`` is given
-    (plant and X0 mapped there; F is the same in every coordinates). Returns the proposed gain (or None
-    when the solver fails)."""
+    (plant and X0 mapped there; F is the same in every coordinates). ``rho`` = 0 fixes F = F0: then the
+    LMI is exact (no bilinear term dropped) and the SDP is the fixed-gain min γ² with the proximal term,
+    which keeps the LK matrices bounded where the plain fixed-gain SDP breaks down (Example 1 under
+    ``wirtinger``: Clarabel fails on it, in either coordinates). Returns (F, LK matrices in the plant's
+    coordinates, γ²), or None when the solver fails."""
+    Ti = None if T is None else np.linalg.inv(T)
     if T is not None:
-        plant, X0 = transform_system(plant, T), back_transform(X0, np.linalg.inv(T))
+        plant, X0 = transform_system(plant, T), back_transform(X0, Ti)
     n = plant.n
     coef = cond.coefficients(h_max, d if cond.rate_bound else None, NUMPY)
     lk = {v.name: cp.Variable(v.shape(n), symmetric=v.symmetric, name=v.name) for v in cond.variables()}
-    F = cp.Variable(np.shape(F0), name="F")
+    F = np.asarray(F0, float) if rho == 0 else cp.Variable(np.shape(F0), name="F")
     g2 = cp.Variable(nonneg=True, name="gamma2")
-    cons = [lmi_ge(M, EPS) for _, M in cond.positive(lk, CVX_OPS)]
+    cons = [lmi_ge(M, eps) for _, M in cond.positive(lk, CVX_OPS)]
     for i in range(plant.n_vertices):
         v = plant.vertex(i)
+        if rho == 0:
+            cons += [lmi_le(M, eps) for _, M in cond.negative(v, F, lk, coef, g2, ops=CVX_OPS)]
+            continue
         parts = zip(cond.negative(v, F0, lk, coef, g2, ops=CVX_OPS), cond.negative(v, F, X0, coef, g2_0, ops=CVX_OPS),
                     cond.negative(v, F0, X0, coef, g2_0, ops=NUMPY))
-        cons += [lmi_le(a + b - c, EPS) for (_, a), (_, b), (_, c) in parts]
-    cons.append(cp.norm(F - F0, "fro") <= rho)
+        cons += [lmi_le(a + b - c, eps) for (_, a), (_, b), (_, c) in parts]
+    if rho != 0:
+        cons.append(cp.norm(F - F0, "fro") <= rho)
     scale = sum(float(np.linalg.norm(X0[k])) for k in X0) + 1.0
     obj = g2 + PROX * sum(cp.sum_squares(lk[k] - X0[k]) for k in lk) / scale
     prob = cp.Problem(cp.Minimize(obj), cons)
     status, attempts = _solvers.solve(prob, ["CLARABEL"])
     if count is not None:
         count.add(attempts)
-    if F.value is None or status not in _solvers.SOLUTION_PRESENT + _solvers.INACCURATE:
+    Fv = F if rho == 0 else F.value
+    if Fv is None or g2.value is None or status not in _solvers.SOLUTION_PRESENT + _solvers.INACCURATE:
         return None
-    return np.array(F.value, dtype=float)
+    vals = {k: np.asarray(x.value, float) for k, x in lk.items()}
+    return np.array(Fv, dtype=float), (vals if T is None else back_transform(vals, T)), float(g2.value)
+
+
+def _certify_step(system, dof, point, h_max, d, cond):
+    """The step's own point (F, LK matrices, γ²) as a certificate, when the exact verifier accepts it at
+    its γ or slightly above (:func:`~jaxdelay.lmi.analysis.certify_values`); else None."""
+    F, lk, g2 = point
+    ctrl = dof_controller(F, system.m, system.p) if dof else sof_controller(F)
+    cert, _, _ = certify_values(system, ctrl, dict(lk, gamma2=g2), h_max, d, None, cond, {"method": "condition-descent step"})
+    return cert
+
+
+def polish(system, plant, dof, cert, h_max, d, cond, count: SolveCount):
+    """The certificate's gain re-solved for the smallest γ under ``cond`` by the proximal fixed-gain SDP
+    (:func:`linearised_step` with ρ = 0) in the coordinates balanced on its P; the better of the two."""
+    X0 = {v.name: np.asarray(cert.lk[v.name], float) for v in cond.variables()}
+    pt = linearised_step(plant, cond, cert.gain(), X0, cert.gamma ** 2, h_max, d, 0.0, count, T=balance_from(cert, plant))
+    c = None if pt is None else _certify_step(system, dof, pt, h_max, d, cond)
+    return c if c is not None and c.gamma < cert.gamma else cert
 
 
 def descend_condition(system, plant, dof, cert, h_max, d, cond, *, max_iter=12, gamma_target=None, progress=None, tol=1e-4):
     """Verified descent from a certificate under ``cond``. Returns (best certificate, γ history, log,
-    the :class:`~jaxdelay.types.SolveCount` of its SDPs)."""
+    the :class:`~jaxdelay.types.SolveCount` of its SDPs). Each step's gain is certified by its own point
+    (exact verifier) or, failing that, by a fixed-gain SDP (both in the coordinates balanced on the
+    current certificate's P)."""
     best, hist, log, solves = cert, [cert.gamma], [], SolveCount()
     rho = 0.1 * (1.0 + float(np.linalg.norm(cert.gain())))
     stalls = 0
@@ -112,10 +143,13 @@ def descend_condition(system, plant, dof, cert, h_max, d, cond, *, max_iter=12, 
         F0 = best.gain()
         X0 = {v.name: np.asarray(best.lk[v.name], float) for v in cond.variables()}
         T = balance_from(best, plant)
-        Fn = linearised_step(plant, cond, F0, X0, best.gamma ** 2, h_max, d, rho, solves, T=T)
+        pt = linearised_step(plant, cond, F0, X0, best.gamma ** 2, h_max, d, rho, solves, T=T)
         c = None
-        if Fn is not None and np.linalg.norm(Fn - F0) > 1e-12:
-            c = _certify(system, plant, Fn, dof, h_max, d, cond, solves, T=T)
+        if pt is not None and np.linalg.norm(pt[0] - F0) > 1e-12:
+            c = _certify_step(system, dof, pt, h_max, d, cond)
+            if c is None or c.gamma >= best.gamma * (1 - tol):
+                c2 = _certify(system, plant, pt[0], dof, h_max, d, cond, solves, T=T)
+                c = c2 if c2 is not None and (c is None or c2.gamma < c.gamma) else c
         ok = c is not None and c.gamma < best.gamma * (1 - tol)
         log.append({"phase": "condition-descent", "iteration": it + 1, "gamma": c.gamma if c else None, "accepted": ok, "rho": rho})
         if progress:
