@@ -9,6 +9,16 @@ from ._bounds import bounds_text
 from ._common import check_writable, emit_json, nonneg_float, parse_matrix, positive_float, write_out
 
 
+def _start_certificate(text: str):
+    """The certificate file given as --gain (JSON), for :func:`jaxdelay.lmi.analysis.analyze`'s ``start``
+    (embedded when --condition names a stronger condition); None for a literal or a .mat file."""
+    if not Path(text).is_file() or Path(text).suffix.lower() == ".mat":
+        return None
+    from ..certificate import load_certificate
+
+    return load_certificate(text)
+
+
 def read_gain(text: str):
     """A matrix literal, a certificate file whose controller is taken (SOF F or DOF blocks), or a
     ``.mat`` controller file (:func:`jaxdelay.interop.load_mat_controller`)."""
@@ -65,6 +75,7 @@ def command(system, gain, h_max, d, gamma, largest_hmax, condition, out, as_json
     out_p = check_writable(out)
     sys_ = load_system(system)
     controller = read_gain(gain)
+    start = _start_certificate(gain)
     dof = isinstance(controller, dict) and controller.get("kind") == "dof"
     if condition is not None:
         from ..lmi.conditions import get_condition
@@ -84,7 +95,7 @@ def command(system, gain, h_max, d, gamma, largest_hmax, condition, out, as_json
         certified = res.certified
         text = (f"largest certified h_max at γ = {gamma:g}: {res.h_max:.6g}" if certified else f"no certified h_max at γ = {gamma:g}") + f"\n  note: {res.note}"
     else:
-        res = analyze(sys_, controller, h_max, d, gamma, condition=condition)
+        res = analyze(sys_, controller, h_max, d, gamma, condition=condition, start=start)
         cert = res.certificate
         certified = res.certified
         payload = res.to_dict()

@@ -146,7 +146,7 @@ class _Case:
 
 
 def analyze(system: System, controller, h_max: float, d: float | None = None, gamma: float | None = None,
-            *, condition=None, chain=None, eps: float = EPS, refine: bool = True) -> AnalysisResult:
+            *, condition=None, chain=None, eps: float = EPS, refine: bool = True, start: Certificate | None = None) -> AnalysisResult:
     """Certified γ for a fixed controller at (h_max, d): Theorem 1 when d is given, else Corollary 1.
 
     Parameters
@@ -159,6 +159,10 @@ def analyze(system: System, controller, h_max: float, d: float | None = None, ga
     gamma : if given, only decide feasibility at this γ (the certificate is written at γ).
     condition : a :class:`~jaxdelay.lmi.conditions.Condition` or its name (``"wirtinger"``, …);
         None: the paper's (Theorem 1/2 with d, Corollary 1/2 without).
+    start : a certificate of this gain under a condition ``condition`` contains (e.g. Theorem 1 under
+        ``wirtinger``), at this h_max: embedded (:func:`jaxdelay.lmi._embed.embed_certificate`, no
+        solver) and the SDP re-solved in the coordinates its P balances; used when that certifies a
+        smaller γ than the SDP alone (so the answer is never above ``start``'s γ).
     refine : without ``gamma``: when the solver's optimum verifies only well above itself (or not
         at all), bisect γ with margin SDPs until the certified γ is within
         :data:`~jaxdelay.lmi._mingamma.GAMMA_RTOL` (relative) of the lower end
@@ -183,9 +187,37 @@ def analyze(system: System, controller, h_max: float, d: float | None = None, ga
         out = _at_gamma(case, gamma, out)
     if gamma is None and refine:
         out = _refine(case, out)
+    if start is not None:
+        out = _from_start(case, gamma, start, out)
     return AnalysisResult(out.cert is not None, None if out.cert is None else out.cert.gamma, out.gamma_solver,
                           float(h_max), d, cond.name, out.status, out.solver, out.solve_time, time.perf_counter() - t0,
                           out.attempts, out.cert, out.report, out.reasons, out.notes)
+
+
+def _from_start(case: _Case, gamma, start: Certificate, out: FixedGainSolve) -> FixedGainSolve:
+    """``out`` or, when better, the weaker-condition certificate ``start`` embedded under the case's
+    condition (at γ when one is requested) or the SDP solved in the coordinates its P balances."""
+    from ..verification import verify
+    from ._embed import embed_certificate
+
+    same = start.h_max == case.h_max and np.array_equal(start.gain(), case.F) and (gamma is None or start.gamma <= gamma)
+    emb = embed_certificate(case.system, start, case.cond, d=case.d) if same else None
+    if emb is None:
+        return out
+    cands = [emb]
+    if gamma is not None:
+        at = dataclasses.replace(emb[0], gamma=float(gamma))
+        cands = [(at, verify(case.system, at))]
+    r2 = solve_fixed_gain(case.system, case.plant, case.F, case.ctrl, case.h_max, case.d, gamma, case.cond,
+                          chain=case.chain, eps=case.eps, T=balancing_transform(emb[0].P[:case.plant.n, :case.plant.n]))
+    out = out._replace(attempts=list(out.attempts) + list(r2.attempts))
+    if r2.cert is not None:
+        cands.append((r2.cert, r2.report))
+    cert, rep = min((c for c in cands if c[1].certified), key=lambda c: c[0].gamma, default=(None, None))
+    if cert is None or (out.cert is not None and out.cert.gamma <= cert.gamma):
+        return out
+    note = f"certified from the {start.condition} certificate of this gain, embedded under {case.cond.name} (γ {start.gamma:.6g})"
+    return out._replace(cert=cert, report=rep, reasons=[], notes=out.notes + [note])
 
 
 def _from_larger_h(case: _Case, gamma, out: FixedGainSolve) -> FixedGainSolve:
