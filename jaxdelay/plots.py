@@ -32,6 +32,13 @@ def _plt():
     return plt
 
 
+def _figure(**kw):
+    """A figure outside pyplot (no pyplot import, no backend set-up, nothing to close): the sweep's
+    pictures are only written to files, whose format picks the canvas (Agg for PNG)."""
+    from matplotlib.figure import Figure
+    return Figure(**kw)
+
+
 def _edges(v: np.ndarray, log: bool = False) -> np.ndarray:
     v = np.asarray(v, float)
     if len(v) == 1:
@@ -114,7 +121,6 @@ def _title(result, d=None) -> str:
 def status_heatmap(result, *, d_index=None, ax=None):
     """Status of every grid point over (h_max, γ), one panel per d, with the certified frontier
     γ*(h_max) and the proven lower bound drawn on it. Returns the figure."""
-    plt = _plt()
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
     from matplotlib.lines import Line2D
@@ -126,8 +132,8 @@ def status_heatmap(result, *, d_index=None, ax=None):
     if ax is None:
         ncol = min(len(idx), 3)
         nrow = int(np.ceil(len(idx) / ncol))
-        fig, axes = plt.subplots(nrow, ncol, figsize=(max(6.4, 4.6 * ncol), 3.9 * nrow + 1.1), squeeze=False,
-                                 constrained_layout=True)
+        fig = _figure(figsize=(max(6.4, 4.6 * ncol), 3.9 * nrow + 1.1), constrained_layout=True)
+        axes = fig.subplots(nrow, ncol, squeeze=False)
         axes = axes.ravel()
     else:
         fig, axes = ax.figure, np.array([ax])
@@ -185,8 +191,8 @@ def status_heatmap(result, *, d_index=None, ax=None):
 
 def gamma_star_heatmap(result):
     """γ*(h_max, d) of a Theorem 1/2 sweep as a heatmap with contour lines. Returns the figure."""
-    plt = _plt()
-    fig, a = plt.subplots(figsize=(6.2, 4.6), constrained_layout=True)
+    fig = _figure(figsize=(6.2, 4.6), constrained_layout=True)
+    a = fig.subplots()
     Z = np.ma.masked_invalid(result.gamma_star)
     d = result.d
     xe, ye = _edges(result.h_max), _edges(d)
@@ -209,7 +215,6 @@ def gamma_star_heatmap(result):
 def save_figures(result, folder, formats=("png", "svg")) -> list[Path]:
     """Write ``heatmap.{png,svg}`` (and ``gamma_star.{png,svg}`` for Theorem 1/2 sweeps with a d
     axis) into ``folder``; returns the paths."""
-    plt = _plt()
     folder = Path(folder)
     figs = {"heatmap": status_heatmap(result)}
     if result.rate_bound and len(result.d) >= 2:
@@ -222,7 +227,8 @@ def save_figures(result, folder, formats=("png", "svg")) -> list[Path]:
             fig.savefig(tmp, dpi=150, format=fmt)
             tmp.replace(p)
             out.append(p)
-        plt.close(fig)
+            # the layout is solved by the first draw; the other formats reuse it
+            fig.set_layout_engine("none")
     return out
 
 

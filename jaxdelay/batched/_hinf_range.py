@@ -69,7 +69,7 @@ def _zoom(f, lo, hi, w0, v0, rounds, zoom):
 def _range_one(A, Ah, B, C, D, delays, grid, candidates, rounds, zoom, newton):
     """Norms (H,), margin, ω of the crossing, peak frequencies (H,) of one system (unbatched)."""
     sg = jax.lax.stop_gradient
-    margin, omega_c, _, ev0 = _margin_one(A, Ah, newton)
+    margin, omega_c, confirmed, ev0 = _margin_one(A, Ah, newton)
     A_, Ah_, B_, C_, D_, h_ = (sg(x) for x in (A, Ah, B, C, D, delays))
     w = _grid(A_, Ah_, omega_c, ev0, grid)                                  # (G,)
     E = _resolvent_base(A_, w)                                              # (G, n, n), shared
@@ -87,7 +87,7 @@ def _range_one(A, Ah, B, C, D, delays, grid, candidates, rounds, zoom, newton):
     peak = jnp.maximum(peak, largest_sv(D))                                 # ω → ∞: σ_max(D)
     stable = delays < margin
     norms = jnp.where(stable, peak, jnp.inf)
-    return jnp.where(jnp.isnan(margin), jnp.nan, norms), margin, omega_c, w_star
+    return jnp.where(jnp.isnan(margin), jnp.nan, norms), margin, omega_c, w_star, confirmed
 
 
 @partial(jax.jit, static_argnames=("grid", "candidates", "rounds", "zoom", "newton", "chunk"))
@@ -96,9 +96,9 @@ def _range_batched(A, Ah, B, C, D, delays, grid, candidates, rounds, zoom, newto
     flat = lambda x, k: x.reshape((-1,) + x.shape[x.ndim - k:])
     args = (flat(A, 2), flat(Ah, 2), flat(B, 2), flat(C, 2), flat(D, 2), flat(delays, 1))
     one = lambda *x: _range_one(*x, grid, candidates, rounds, zoom, newton)
-    g, m, wc, ws = chunked_map(one, args, chunk)
+    g, m, wc, ws, ok = chunked_map(one, args, chunk)
     H = delays.shape[-1]
-    return g.reshape(batch + (H,)), m.reshape(batch), wc.reshape(batch), ws.reshape(batch + (H,))
+    return g.reshape(batch + (H,)), m.reshape(batch), wc.reshape(batch), ws.reshape(batch + (H,)), ok.reshape(batch)
 
 
 def _prepare(A, Ah, B, C, D, delays):
@@ -152,10 +152,19 @@ def hinf_norm_range(A, Ah, B, C, D, delays, *, grid: int = GRID, candidates: int
     differentiates the value at the peak frequency (envelope theorem) where the peak is unique.
     Float64 needed for the delay margin's eigenvalue classification; see :func:`delay_margin`.
     """
+    g, m, wc, ws, _ = range_details(A, Ah, B, C, D, delays, grid=grid, candidates=candidates, rounds=rounds, zoom=zoom,
+                                    newton=newton, chunk=chunk)
+    return (g, m, wc, ws) if return_details else g
+
+
+def range_details(A, Ah, B, C, D, delays, *, grid: int = GRID, candidates: int = CANDIDATES, rounds: int = ROUNDS,
+                  zoom: int = ZOOM, newton: int = DEFAULT_NEWTON, chunk: int | None = None):
+    """:func:`hinf_norm_range` with every detail: (norms, delay margin, crossing frequency, peak
+    frequencies, ``confirmed`` of :func:`delay_margin`), so that a screen needs no separate
+    delay-margin call (and no second compiled function)."""
     A, Ah, B, C, D, delays = _prepare(A, Ah, B, C, D, delays)
     n, q, r, H = A.shape[-1], B.shape[-1], C.shape[-2], delays.shape[-1]
     work = 16 * H * (grid + n + 2 + candidates * (zoom + 2)) * n * (n + q + r) * 3
     chunk = int(chunk) if chunk else chunk_size(max(work, 16 * n ** 4))
-    g, m, wc, ws = _range_batched(A, Ah, B, C, D, delays, int(grid), int(candidates), int(rounds), int(zoom),
-                                  int(newton), chunk)
-    return (g, m, wc, ws) if return_details else g
+    return _range_batched(A, Ah, B, C, D, delays, int(grid), int(candidates), int(rounds), int(zoom), int(newton), chunk)
+

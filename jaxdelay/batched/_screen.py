@@ -50,6 +50,13 @@ def frozen_loops(system: System, F, alpha):
     F = jnp.asarray(F)
     alpha = jnp.asarray(alpha, dtype=F.dtype if jnp.issubdtype(F.dtype, jnp.floating) else None)
     mats = {k: jnp.asarray(getattr(system, k), dtype=alpha.dtype) for k in MATRIX_NAMES}
+    return _frozen_loops(mats, F, alpha)
+
+
+@jax.jit
+def _frozen_loops(mats, F, alpha):
+    """:func:`frozen_loops` on arrays, one compiled function (per shape) instead of ~15 dispatched
+    operations, each compiled on its first use in a process."""
     v = Vertex(**{k: jnp.einsum("pn,nij->pij", alpha, M) for k, M in mats.items()})
     cl = closed_loop(v, F[..., None, :, :])
     shape = cl.A.shape[:-2]

@@ -37,22 +37,25 @@ def screen_gain(plant: System, F, h_values, *, n_delays: int = DEFAULT_DELAYS, n
     """Per h_max of ``h_values``: stability of every frozen loop at every constant delay in
     [0, h_max], and the largest constant-delay H∞ norm (the lower bound on any certified γ).
 
-    Stability comes from the delay margin of each polytope point (:func:`jaxdelay.delay_margin`:
+    Stability comes from the delay margin of each polytope point (that of :func:`jaxdelay.delay_margin`:
     exact in the delay, no delay grid); the norms from one fused call over (polytope points ×
-    constant delays, :func:`jaxdelay.batched.hinf_norm_range`). Returns one dict per h_max with
+    constant delays, :func:`jaxdelay.batched.hinf_norm_range`), which computes those margins too
+    (one compiled function per shape, not two). Returns one dict per h_max with
     ``stable`` (False only where instability is proven), ``lower_bound`` (inf when unstable),
     ``abscissa`` (the spectral abscissa of the proof: 0 for a root on the imaginary axis, the one of
     A + A_h when that is not Hurwitz; None when stable), ``h_worst`` (delay of the bound or of the
     instability) and ``message``.
     """
     import jax.numpy as jnp
-    from ..batched import delay_margin, frozen_loops, hinf_norm_range, polytope_points
+    from ..batched import frozen_loops, polytope_points
+    from ..batched._hinf_range import range_details
 
     delays = delay_grid(h_values, n_delays)
     alpha = polytope_points(plant.n_vertices, n_samples, n_edge, 0)
     cl = frozen_loops(plant, jnp.asarray(np.asarray(F, float)), jnp.asarray(alpha))
-    margin, omega, confirmed = (np.asarray(x) for x in delay_margin(cl.A, cl.Ah, return_details=True))
-    g = np.asarray(hinf_norm_range(cl.A, cl.Ah, cl.B, cl.C, cl.D, jnp.asarray(delays)))       # (P, H)
+    # one compiled function: the norms (P, H) and the delay margins with their confirmation
+    g, margin, omega, _, confirmed = (np.asarray(x) for x in range_details(cl.A, cl.Ah, cl.B, cl.C, cl.D,
+                                                                           jnp.asarray(delays)))
     a0 = np.linalg.eigvals(np.asarray(cl.A) + np.asarray(cl.Ah)).real.max(axis=-1)         # h = 0
     where = lambda p: f" at polytope point {np.round(alpha[p], 3).tolist()}" if plant.n_vertices > 1 else ""
     out = []
