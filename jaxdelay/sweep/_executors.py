@@ -59,7 +59,7 @@ class LocalExecutor:
             os.environ.setdefault(k, "1")
         # JAX keeps its threads: a chain head (a cold design, the random start search in JAX) runs alone.
         self.pool = cf.ProcessPoolExecutor(max_workers=self.slots - 1, mp_context=mp.get_context("spawn"),
-                                           initializer=init_local_worker, initargs=(os.getpid(),))
+                                           initializer=init_local_worker, initargs=(os.getpid(), _compile_cache()))
 
     def submit(self, fn, *args):
         if self._local is None:
@@ -94,6 +94,18 @@ class LocalExecutor:
 
     def describe(self) -> str:
         return f"{self.slots} local workers (this process and {self.slots - 1} spawned)"
+
+
+def _compile_cache() -> tuple | None:
+    """This process's persistent JAX compilation cache (folder, minimum compile time), for the
+    spawned workers: JAX's configuration is not inherited, and a worker without the cache compiles
+    every batched function again (seconds each)."""
+    try:
+        import jax
+        d = jax.config.jax_compilation_cache_dir
+        return (d, jax.config.jax_persistent_cache_min_compile_time_secs) if d else None
+    except Exception:  # noqa: BLE001 - an optimisation only
+        return None
 
 
 class DaskExecutor:

@@ -149,14 +149,18 @@ def warm_up() -> None:
 # -- local worker processes ----------------------------------------------------------------
 
 
-def init_local_worker(parent_pid: int) -> None:
-    """Initializer of local worker processes: float64 on, and exit when the coordinator dies
-    (so a ``kill -9`` of ``jaxdelay sweep`` leaves no orphans burning the CPU)."""
+def init_local_worker(parent_pid: int, compile_cache=None) -> None:
+    """Initializer of local worker processes: float64 on, the coordinator's persistent compilation
+    cache ``(folder, minimum compile time)`` if it has one, and exit when the coordinator dies (so a
+    ``kill -9`` of ``jaxdelay sweep`` leaves no orphans burning the CPU)."""
     import threading
 
     try:
         import jax
         jax.config.update("jax_enable_x64", True)
+        if compile_cache and not jax.config.jax_compilation_cache_dir:
+            jax.config.update("jax_compilation_cache_dir", compile_cache[0])
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", compile_cache[1])
     except Exception:  # pragma: no cover
         pass
 
