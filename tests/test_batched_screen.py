@@ -134,3 +134,52 @@ def test_simulated_gain_is_a_lower_bound_that_approaches_hinf():
     assert np.all(np.diff(np.asarray(res.history)) > -1e-9)      # power iteration is monotone
     assert float(res.gain) <= g * (1 + 1e-3)
     assert float(res.gain) >= 0.9 * g
+
+
+def test_sweep_norm_is_one_compiled_function_traced_once(monkeypatch):
+    """frozen_norm (the sweep's designed-loop norm) takes its delay margins from the norm's own
+    compiled function (no separate delay_margin), gives delay_margin's values, and a second call at
+    another h_max (same shapes) traces nothing new."""
+    from jaxdelay.batched._hinf_range import _range_batched, range_details
+    from jaxdelay.batched._margin import _margin_batched
+    from jaxdelay.batched import delay_margin
+    from jaxdelay.sweep._screen import frozen_norm
+
+    import jaxdelay.batched as batched
+    import jaxdelay.batched._margin as margin_module
+
+    s = jaxdelay.load_system("paper:2")
+    F = np.array([[-1.0, 0.1]])
+    with monkeypatch.context() as mp:
+        def no_margin(*a, **k):
+            raise AssertionError("a separate delay-margin function was called")
+        mp.setattr(batched, "delay_margin", no_margin)
+        mp.setattr(margin_module, "_margin_batched", no_margin)
+        frozen_norm(s, F, 0.3)
+    n_range, n_margin = _range_batched._cache_size(), _margin_batched._cache_size()
+    v = frozen_norm(s, 2 * F, 0.7)
+    assert np.isfinite(v)
+    assert _range_batched._cache_size() == n_range      # same shapes: no new trace
+    assert _margin_batched._cache_size() == n_margin    # no separate delay-margin function
+    cl = frozen_loops(s, np.stack([F, 2 * F, np.array([[50.0, 50.0]])]), np.eye(1))
+    _, m, w, _, ok = range_details(cl.A, cl.Ah, cl.B, cl.C, cl.D, np.linspace(0, 1, 5))
+    m2, w2, ok2 = delay_margin(cl.A, cl.Ah, return_details=True)
+    np.testing.assert_allclose(np.asarray(m), np.asarray(m2), rtol=1e-12)
+    np.testing.assert_array_equal(np.asarray(ok), np.asarray(ok2))
+
+
+def test_frozen_loops_is_one_jitted_function():
+    """frozen_loops runs as one compiled function per shape (not ~15 dispatched operations), with the
+    paper's eq. (6) values."""
+    from jaxdelay.batched._screen import _frozen_loops
+
+    s = jaxdelay.load_system("paper:1")
+    alpha = polytope_points(s.n_vertices, 3, 1, 0)
+    F = np.random.default_rng(0).standard_normal((4, s.m, s.p))
+    cl = frozen_loops(s, F, alpha)
+    n = _frozen_loops._cache_size()
+    cl2 = frozen_loops(s, F + 1.0, alpha)
+    assert _frozen_loops._cache_size() == n
+    v = s.at(alpha[2])
+    np.testing.assert_allclose(np.asarray(cl2.A[1, 2]), v.A + v.Bu @ (F[1] + 1.0) @ v.Cy, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(cl.D[3, 2]), v.Dzw + v.Du @ F[3] @ v.Dyw, rtol=1e-12, atol=1e-12)

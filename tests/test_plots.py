@@ -135,3 +135,17 @@ def test_registry_condition_maps_know_their_d_axis(rate):
     w = dataclasses.replace(r, spec={**r.spec, "condition": "wirtinger"})
     assert w.rate_bound is rate
     assert len([a for a in status_heatmap(w).axes if a.get_visible()]) == len(r.d)
+
+
+
+def test_save_figures_draws_outside_pyplot(tmp_path, monkeypatch):
+    """The sweep's pictures are drawn on figures outside pyplot (its set-up cost the sweep a large
+    share of its plotting time); both formats of both pictures are still written."""
+    import jaxdelay.plots as plots
+
+    def no_pyplot():
+        raise AssertionError("save_figures went through pyplot")
+    monkeypatch.setattr(plots, "_plt", no_pyplot)
+    paths = plots.save_figures(synthetic(True), tmp_path)
+    assert sorted(p.name for p in paths) == ["gamma_star.png", "gamma_star.svg", "heatmap.png", "heatmap.svg"]
+    assert all(p.stat().st_size > 1000 for p in paths)

@@ -526,3 +526,31 @@ def test_downward_offer_is_taken_however_small_the_gain(tmp_path, monkeypatch):
     assert summary.monotone["downward"] >= 1
     assert res.gamma_star[0, 0] == res.gamma_star[0, 1] == pytest.approx(g_03, rel=1e-12)
     _assert_monotone(res)
+
+
+def test_spawned_workers_share_the_compilation_cache(tmp_path):
+    """A local worker process gets the coordinator's persistent JAX compilation cache (JAX's
+    configuration is not inherited by spawned processes)."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    import jax
+    from jaxdelay.sweep import _executors, _work
+
+    old = jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs
+    try:
+        jax.config.update("jax_compilation_cache_dir", str(tmp_path / "xla"))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        cache = _executors._compile_cache()
+        assert cache == (str(tmp_path / "xla"), 0.0)
+        with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"), initializer=_work.init_local_worker,
+                                    initargs=(os.getpid(), cache)) as pool:
+            got = pool.submit(_cache_config).result(timeout=120)
+        assert got == (str(tmp_path / "xla"), 0.0)
+    finally:
+        jax.config.update("jax_compilation_cache_dir", old[0])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", old[1])
+
+
+def _cache_config():
+    import jax
+    return jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs
