@@ -176,24 +176,37 @@ def test_killed_writer_never_leaves_a_partial_certificate(tmp_path, cert3, sig):
                 (tmp_path / n).unlink()
 
 
-def test_design_cli_interrupted_writes_nothing(tmp_path):
-    """SIGINT to a running ``jaxdelay design --out``: exit 130, no certificate, no temporary file."""
+def _interrupt_design_at(tmp_path, marker: str):
+    """Run ``jaxdelay design paper:1 --out`` and send SIGINT once a progress line containing ``marker``
+    appears on stderr (so the interrupt lands in a named phase whatever the machine's speed). Returns
+    (exit code, stderr, whether the process was still running when signalled)."""
     out = tmp_path / "c.json"
-    # Example 1 (about 20 s): paper:3's design now takes about as long as the 6 s waited here, and an
-    # interrupt that lands after its result is written is not this test's case
     cmd = [sys.executable, "-m", "jaxdelay", "design", "paper:1", "--hmax", "1.21", "--d", "0.5", "--out", str(out)]
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    # 4.5 s: imports and the start search. KNOWN OPEN DEFECT (this round's note): an interrupt that
-    # lands in the CLI's descent, from about 8 s on here, is lost and the design finishes with exit 0;
-    # in-process (design() with the CLI's handler installed) the same interrupt is raised. SCS's own
-    # SIGINT handler was one cause (fixed in lmi._solvers._solve_scs); another remains.
-    time.sleep(4.5)
-    if p.poll() is not None:
-        pytest.skip("design finished before it could be interrupted")
-    os.kill(p.pid, signal.SIGINT)
-    code = p.wait(60)
-    err = p.stderr.read().decode()
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    seen = []
+    for line in p.stderr:
+        seen.append(line)
+        if marker in line:
+            break
+    # poll() reaps a finished child: a signal sent to an exited (zombie) child "succeeds" and is
+    # lost, which is how an earlier harness came to report lost interrupts
+    alive = p.poll() is None
+    if alive:
+        os.kill(p.pid, signal.SIGINT)
+    rest = p.stderr.read()
+    return p.wait(60), "".join(seen) + rest, alive
+
+
+@pytest.mark.parametrize("marker", ["ray search", "descent from start"])
+def test_design_cli_interrupted_writes_nothing(tmp_path, marker):
+    """SIGINT to a running ``jaxdelay design --out``, in the start search and in the descent: exit 130,
+    one line, no certificate, no temporary file."""
+    code, err, alive = _interrupt_design_at(tmp_path, marker)
+    if not alive:
+        pytest.skip(f"design finished before {marker!r} could be interrupted")
     assert code == 130 and "Traceback" not in err, err[-2000:]
+    assert err.rstrip().splitlines()[-1] == "error: interrupted", err[-2000:]
     assert list(tmp_path.iterdir()) == []
 
 
