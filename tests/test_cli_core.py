@@ -85,3 +85,17 @@ def test_gain_literal_forms_agree(text):
 
     np.testing.assert_array_equal(parse_matrix(text), [[-1.0]])
     np.testing.assert_array_equal(parse_matrix("[-7.1, 0.45]"), [[-7.1, 0.45]])
+
+
+def test_design_help_states_the_iteration_budgets_the_code_uses(cli):
+    """``design --help`` states the default budgets; they are the constants the designs run with."""
+    import re
+
+    from jaxdelay.synthesis._design import DEFAULT_MAX_ITER
+    from jaxdelay.synthesis._paper import K_MAX
+
+    code, out, _ = cli("design", "--help")
+    text = " ".join(out.split())
+    m = re.search(r"--max-iter INTEGER Iteration limit \(default: (\d+) descent iterations.*?k_max = (\d+)\)", text)
+    assert code == 0 and m, text
+    assert (int(m.group(1)), int(m.group(2))) == (DEFAULT_MAX_ITER, K_MAX)

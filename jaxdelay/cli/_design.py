@@ -30,7 +30,7 @@ def _progress(enabled: bool):
 @click.option("--largest-hmax", is_flag=True, help="With --gamma: the largest h_max at which γ ≤ GAMMA is certified.")
 @click.option("--method", type=click.Choice(["default", "paper"]), default="default", show_default=True,
               help="default: screened starts + monotone convex-overbounding descent; paper: the paper's Algorithm 1.")
-@click.option("--max-iter", type=int, default=None, help="Iteration limit (default 28 in all; Algorithm 1: k_max = 3000).")
+@click.option("--max-iter", type=int, default=None, help="Iteration limit (default: 60 descent iterations in all for --method default, a DOF design giving half to its SOF stage; 12 for the descent under a non-paper --condition; Algorithm 1: k_max = 3000).")
 @click.option("--gain-bound", type=float, default=None, callback=positive_float("--gain-bound"), help="Bound α on the gain.")
 @click.option("--gain-bound-kind", type=click.Choice(["spectral", "trace"]), default="spectral", show_default=True,
               help="spectral: F'F < αI; trace: trace(F'F) < α (the paper's eq. 28).")
