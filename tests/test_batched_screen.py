@@ -155,6 +155,7 @@ def test_sweep_norm_is_one_compiled_function_traced_once(monkeypatch):
             raise AssertionError("a separate delay-margin function was called")
         mp.setattr(batched, "delay_margin", no_margin)
         mp.setattr(margin_module, "_margin_batched", no_margin)
+        mp.setattr(margin_module, "_margin_cached", no_margin)
         frozen_norm(s, F, 0.3)
     n_range, n_margin = _range_batched._cache_size(), _margin_batched._cache_size()
     v = frozen_norm(s, 2 * F, 0.7)

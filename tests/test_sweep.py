@@ -542,13 +542,23 @@ def test_spawned_workers_share_the_compilation_cache(tmp_path):
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         cache = _executors._compile_cache()
         assert cache == (str(tmp_path / "xla"), 0.0)
+        export = _executors._export_cache()
+        from jaxdelay import _aot
+        assert export == _aot.cache_dir() and export is not None   # the tests enable it as the CLI does
         with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"), initializer=_work.init_local_worker,
-                                    initargs=(os.getpid(), cache)) as pool:
+                                    initargs=(os.getpid(), cache, export)) as pool:
             got = pool.submit(_cache_config).result(timeout=120)
+            got_export = pool.submit(_export_config).result(timeout=120)
         assert got == (str(tmp_path / "xla"), 0.0)
+        assert got_export == export
     finally:
         jax.config.update("jax_compilation_cache_dir", old[0])
         jax.config.update("jax_persistent_cache_min_compile_time_secs", old[1])
+
+
+def _export_config():
+    from jaxdelay import _aot
+    return _aot.cache_dir()
 
 
 def _cache_config():

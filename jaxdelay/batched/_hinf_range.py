@@ -17,6 +17,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
+from .._aot import cached
 from ._common import (batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype, float_dtype,
                       frequency_grid, local_maxima)
 from ._hinf import DECADES, GRID, ROUNDS, ZOOM
@@ -101,6 +102,9 @@ def _range_batched(A, Ah, B, C, D, delays, grid, candidates, rounds, zoom, newto
     return g.reshape(batch + (H,)), m.reshape(batch), wc.reshape(batch), ws.reshape(batch + (H,)), ok.reshape(batch)
 
 
+_range_cached = cached(_range_batched)   # the program's exported-function cache (off in the library)
+
+
 def _prepare(A, Ah, B, C, D, delays):
     dt = float_dtype(A, Ah, B, C, D, delays)
     delays = jnp.asarray(delays, dt)
@@ -166,5 +170,6 @@ def range_details(A, Ah, B, C, D, delays, *, grid: int = GRID, candidates: int =
     n, q, r, H = A.shape[-1], B.shape[-1], C.shape[-2], delays.shape[-1]
     work = 16 * H * (grid + n + 2 + candidates * (zoom + 2)) * n * (n + q + r) * 3
     chunk = int(chunk) if chunk else chunk_size(max(work, 16 * n ** 4))
-    return _range_batched(A, Ah, B, C, D, delays, int(grid), int(candidates), int(rounds), int(zoom), int(newton), chunk)
+    return _range_cached(A, Ah, B, C, D, delays, grid=int(grid), candidates=int(candidates), rounds=int(rounds),
+                         zoom=int(zoom), newton=int(newton), chunk=chunk)
 

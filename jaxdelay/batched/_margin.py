@@ -39,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import cached
 from ._common import batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype, float_dtype
 from ._linalg import solve as small_solve
 
@@ -221,6 +222,9 @@ def _margin_batched(A, Ah, newton, chunk):
     return m.reshape(batch), w.reshape(batch), ok.reshape(batch)
 
 
+_margin_cached = cached(_margin_batched)   # the program's exported-function cache (off in the library)
+
+
 def delay_margin(A, Ah, *, newton: int = DEFAULT_NEWTON, chunk: int | None = None, return_details: bool = False):
     """Delay margin (contract): the smallest constant delay h ≥ 0 at which ẋ = A x + A_h x(t − h)
     has a characteristic root on the imaginary axis, with A + A_h Hurwitz.
@@ -278,5 +282,5 @@ def delay_margin(A, Ah, *, newton: int = DEFAULT_NEWTON, chunk: int | None = Non
         raise ValueError(f"Incompatible dimensions: A is {A.shape[-2:]} and Ah is {Ah.shape[-2:]}; both must be n×n")
     n = A.shape[-1]
     chunk = int(chunk) if chunk else chunk_size(16 * n ** 4)
-    m, w, ok = _margin_batched(A, Ah, int(newton), chunk)
+    m, w, ok = _margin_cached(A, Ah, newton=int(newton), chunk=chunk)
     return (m, w, ok) if return_details else m

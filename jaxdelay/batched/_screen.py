@@ -10,12 +10,14 @@ second lower bound (of the worst-case L2 gain, which any certified γ bounds fro
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import cached
 from .._system import System, Vertex, closed_loop, MATRIX_NAMES
 from ._hinf_range import hinf_norm_range
 from ._margin import delay_margin
@@ -50,7 +52,7 @@ def frozen_loops(system: System, F, alpha):
     F = jnp.asarray(F)
     alpha = jnp.asarray(alpha, dtype=F.dtype if jnp.issubdtype(F.dtype, jnp.floating) else None)
     mats = {k: jnp.asarray(getattr(system, k), dtype=alpha.dtype) for k in MATRIX_NAMES}
-    return _frozen_loops(mats, F, alpha)
+    return _frozen_cached(mats, F, alpha)
 
 
 @jax.jit
@@ -61,6 +63,9 @@ def _frozen_loops(mats, F, alpha):
     cl = closed_loop(v, F[..., None, :, :])
     shape = cl.A.shape[:-2]
     return type(cl)(*(jnp.broadcast_to(M, shape + M.shape[-2:]) for M in cl))
+
+
+_frozen_cached = cached(_frozen_loops)   # the program's exported-function cache (off in the library)
 
 
 class ScreenResult(NamedTuple):
@@ -125,18 +130,32 @@ def screen(system: System, F, h_max, *, n_delays: int = 11, n_samples: int = 16,
     if hinf:
         g, margin, _, _ = hinf_norm_range(cl.A, cl.Ah, cl.B, cl.C, cl.D, delays, return_details=True)
     else:
-        margin = delay_margin(cl.A, cl.Ah)
-        g = jnp.full(margin.shape + delays.shape, jnp.nan, margin.dtype)
-    stable = jnp.all(margin > jnp.asarray(h_max, margin.dtype), axis=-1)
-    if roots:
-        a = spectral_abscissa(ex(cl.A), ex(cl.Ah), delays, N=N)
-        a = jnp.where(jnp.isnan(a), jnp.inf, a)
-        amax = a.max(axis=(-2, -1))
+        margin, g = delay_margin(cl.A, cl.Ah), None
+    a = spectral_abscissa(ex(cl.A), ex(cl.Ah), delays, N=N) if roots else None
+    stable, amax, glow, a, g = _tail_cached(margin, g, a, jnp.asarray(h_max, margin.dtype), H=int(n_delays))
+    return ScreenResult(stable, amax, glow, a, g, alpha, delays, margin)
+
+
+@partial(jax.jit, static_argnames=("H",))
+def _tail(margin, g, a, h_max, H):
+    """:func:`screen`'s verdicts from the margins, norms ``g`` (None: not computed) and abscissae ``a``
+    (None: not computed): one compiled function instead of a handful of dispatched operations."""
+    stable = jnp.all(margin > h_max, axis=-1)
+    if g is None:
+        g = jnp.full(margin.shape + (H,), jnp.nan, margin.dtype)
+        glow = jnp.full(stable.shape, jnp.nan, margin.dtype)
     else:
+        glow = jnp.where(stable, g.max(axis=(-2, -1)), jnp.inf)
+    if a is None:
         a = jnp.full(g.shape, jnp.nan, margin.dtype)
         amax = jnp.full(stable.shape, jnp.nan, margin.dtype)
-    glow = jnp.where(stable, g.max(axis=(-2, -1)), jnp.inf) if hinf else jnp.full(stable.shape, jnp.nan, margin.dtype)
-    return ScreenResult(stable, amax, glow, a, g, alpha, delays, margin)
+    else:
+        a = jnp.where(jnp.isnan(a), jnp.inf, a)
+        amax = a.max(axis=(-2, -1))
+    return stable, amax, glow, a, g
+
+
+_tail_cached = cached(_tail)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -18,7 +18,8 @@ def enable_compile_cache() -> None:
 
     Compiling the batched screens costs ~30 s per plant shape. Every compilation is cached (minimum
     compile time 0: with JAX's default of 1 s, most of a design's small compilations were redone in
-    each run). This is a CLI (and test) choice: the library itself leaves JAX's global
+    each run), and so is the traced and lowered form of the batched functions
+    (:func:`enable_export_cache`). This is a CLI (and test) choice: the library itself leaves JAX's global
     configuration alone.
     """
     import os
@@ -32,6 +33,25 @@ def enable_compile_cache() -> None:
             jax.config.update("jax_compilation_cache_dir", path)
             jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     except Exception:  # noqa: BLE001 - a cache is an optimisation only
+        pass
+    enable_export_cache()
+
+
+def enable_export_cache() -> None:
+    """Beside the compilation cache, the traced and lowered batched functions (``jaxdelay._aot``:
+    a compilation-cache hit still traces and lowers in every process; ~2 s of a sweep's start).
+    Off with the compilation cache (``jax_enable_compilation_cache`` false, or no folder) or with
+    ``JAXDELAY_EXPORT_CACHE=0``; ``JAXDELAY_EXPORT_CACHE=DIR`` puts it elsewhere."""
+    try:
+        import jax
+
+        from .. import _aot
+
+        on = jax.config.jax_enable_compilation_cache
+        d = _aot.default_dir(jax.config.jax_compilation_cache_dir if on else None)
+        if d is not None and (on or "JAXDELAY_EXPORT_CACHE" in os.environ):
+            _aot.enable(d)
+    except Exception:  # noqa: BLE001 - an optimisation only
         pass
 
 

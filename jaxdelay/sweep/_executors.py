@@ -59,7 +59,7 @@ class LocalExecutor:
             os.environ.setdefault(k, "1")
         # JAX keeps its threads: a chain head (a cold design, the random start search in JAX) runs alone.
         self.pool = cf.ProcessPoolExecutor(max_workers=self.slots - 1, mp_context=mp.get_context("spawn"),
-                                           initializer=init_local_worker, initargs=(os.getpid(), _compile_cache()))
+                                           initializer=init_local_worker, initargs=(os.getpid(), _compile_cache(), _export_cache()))
 
     def submit(self, fn, *args):
         if self._local is None:
@@ -94,6 +94,12 @@ class LocalExecutor:
 
     def describe(self) -> str:
         return f"{self.slots} local workers (this process and {self.slots - 1} spawned)"
+
+
+def _export_cache() -> str | None:
+    """This process's exported-function cache folder (``jaxdelay._aot``), for the spawned workers."""
+    from .. import _aot
+    return _aot.cache_dir()
 
 
 def _compile_cache() -> tuple | None:

@@ -149,9 +149,9 @@ def warm_up() -> None:
 # -- local worker processes ----------------------------------------------------------------
 
 
-def init_local_worker(parent_pid: int, compile_cache=None) -> None:
+def init_local_worker(parent_pid: int, compile_cache=None, export_cache=None) -> None:
     """Initializer of local worker processes: float64 on, the coordinator's persistent compilation
-    cache ``(folder, minimum compile time)`` if it has one, and exit when the coordinator dies (so a
+    cache ``(folder, minimum compile time)`` and exported-function cache (``jaxdelay._aot``) if it has them, and exit when the coordinator dies (so a
     ``kill -9`` of ``jaxdelay sweep`` leaves no orphans burning the CPU)."""
     import threading
 
@@ -161,6 +161,10 @@ def init_local_worker(parent_pid: int, compile_cache=None) -> None:
         if compile_cache and not jax.config.jax_compilation_cache_dir:
             jax.config.update("jax_compilation_cache_dir", compile_cache[0])
             jax.config.update("jax_persistent_cache_min_compile_time_secs", compile_cache[1])
+        if export_cache:
+            from .. import _aot
+            if _aot.cache_dir() is None:
+                _aot.enable(export_cache)
     except Exception:  # pragma: no cover
         pass
 

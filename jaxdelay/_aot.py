@@ -1,0 +1,227 @@
+"""An on-disk cache of *exported* (traced and lowered) JAX functions, for the jaxdelay program.
+
+JAX's persistent compilation cache (switched on by the CLI, :func:`jaxdelay.cli._common.enable_compile_cache`)
+skips XLA's compilation only: every process still traces each jitted function and lowers it to
+StableHLO before it can look the executable up. For the sweep's large batched functions (the start
+search's screens, the designed loop's norm and margins) that is most of a run's JAX overhead: on
+Example 2, 1.5 s of tracing and 0.8 s of lowering of :func:`~jaxdelay.batched._hinf_range._range_batched`
+alone, for 0.5 s of loading its executables. Here the traced and lowered function is kept
+(``jax.export``, serialized to bytes), and a later process deserializes it (milliseconds) and
+calls it through ``jax.jit(exported.call)``, whose lowering only embeds the stored module; XLA's
+compilation is then served by the persistent cache as before. The executable is compiled from the
+same StableHLO, so results are the same bits.
+
+Off unless :func:`enable` is called (the CLI does, beside the compilation cache; the library leaves
+a user's process alone). A cached function (:func:`cached`) runs the exported version only for
+concrete arrays: under a trace (``jax.jit``, ``jax.grad``, ``jax.vmap`` of a caller) it is the plain
+jitted function, so differentiation never goes through an export. Any failure (no ``flatbuffers``
+module, a file that is corrupt, truncated, or from another JAX) falls back to the jitted function
+and, where it can, rewrites the file: the cache can never break a run.
+
+Key of an entry: the function's name, the tree structure, shapes, dtypes and weak types of its
+arguments, its static arguments, the JAX and jaxlib versions, jaxdelay's version and a hash of the
+package's source, the float64 flag and the platform. A file holds a header (format, the key, a
+SHA-256 of the payload) and the serialized export.
+"""
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import threading
+from pathlib import Path
+
+FORMAT = b"jaxdelay.export/1\n"
+SUFFIX = ".jaxexport"
+
+_dir: Path | None = None
+_lock = threading.Lock()
+_calls: dict = {}        # key -> jitted call of the exported function (or None: use the jitted one)
+_source: str | None = None
+_registered = False
+stats = {"hits": 0, "exports": 0, "fallbacks": 0}   # disk loads, new exports, errors that fell back
+
+
+def enable(path) -> None:
+    """Keep exported functions in folder ``path`` (created when first written)."""
+    global _dir
+    _dir = Path(path)
+
+
+def disable() -> None:
+    global _dir
+    _dir = None
+    clear()
+
+
+def clear() -> None:
+    """Forget the functions loaded in this process (the files stay)."""
+    with _lock:
+        _calls.clear()
+
+
+def cache_dir() -> str | None:
+    """The folder in use, None when off."""
+    return str(_dir) if _dir is not None else None
+
+
+def default_dir(compile_dir: str | None) -> str | None:
+    """Where :func:`enable` points beside the persistent compilation cache: ``JAXDELAY_EXPORT_CACHE``
+    if set (``0``/``off``/empty: no cache), else the sibling ``export`` of jaxdelay's own
+    ``…/jaxdelay/xla`` folder, else ``export-jaxdelay`` beside a user's compilation cache.
+    None (no export cache) when there is no compilation cache."""
+    env = os.environ.get("JAXDELAY_EXPORT_CACHE")
+    if env is not None:
+        return None if env.strip().lower() in ("", "0", "off", "false", "no") else env
+    if not compile_dir:
+        return None
+    p = Path(compile_dir)
+    return str(p.parent / ("export" if p.name == "xla" and p.parent.name == "jaxdelay" else f"{p.name}-jaxdelay-export"))
+
+
+def cached(jitted, name: str | None = None):
+    """``jitted`` (a ``jax.jit`` function; static arguments by keyword) through the export cache."""
+    fname = name or getattr(jitted, "__name__", "fn")
+
+    @functools.wraps(jitted)
+    def call(*args, **static):
+        if _dir is None:
+            return jitted(*args, **static)
+        f = _lookup(jitted, fname, args, static)
+        if f is not None:
+            try:
+                return f(*args)
+            except Exception:  # noqa: BLE001 - e.g. an incompatible module: never worse than plain jit
+                stats["fallbacks"] += 1
+                _calls[_key(fname, args, static)] = None
+        return jitted(*args, **static)
+
+    call.jitted = jitted
+    return call
+
+
+def _lookup(jitted, name, args, static):
+    import jax
+
+    try:
+        leaves = jax.tree_util.tree_leaves(args)
+        if any(isinstance(x, jax.core.Tracer) for x in leaves) or not all(hasattr(x, "dtype") and hasattr(x, "shape")
+                                                                           for x in leaves):
+            return None
+        key = _key(name, args, static)
+    except Exception:  # noqa: BLE001
+        return None
+    if key in _calls:
+        return _calls[key]
+    with _lock:
+        if key not in _calls:
+            _calls[key] = _load_or_export(jitted, name, key, args, static)
+    return _calls[key]
+
+
+def _key(name, args, static) -> str:
+    import jax
+    import jaxlib
+
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    avals = [(tuple(x.shape), str(x.dtype), bool(getattr(x, "weak_type", False))) for x in leaves]
+    parts = (name, str(tree), avals, sorted((k, repr(v)) for k, v in static.items()), jax.__version__,
+             jaxlib.__version__, _package_source(), bool(jax.config.jax_enable_x64), jax.default_backend(),
+             str(jax.config.jax_default_matmul_precision))
+    return hashlib.sha256(repr(parts).encode()).hexdigest()
+
+
+def _package_source() -> str:
+    """jaxdelay's version and a hash of its Python source (any edit gives new keys)."""
+    global _source
+    if _source is None:
+        h = hashlib.sha256()
+        root = Path(__file__).resolve().parent
+        for p in sorted(root.rglob("*.py")):
+            h.update(str(p.relative_to(root)).encode())
+            h.update(p.read_bytes())
+        try:
+            from importlib.metadata import version
+            v = version("jaxdelay")
+        except Exception:  # noqa: BLE001 - not installed (a source checkout)
+            v = "source"
+        _source = f"{v}:{h.hexdigest()}"
+    return _source
+
+
+def _path(name, key) -> Path:
+    return _dir / f"{name}-{key[:32]}{SUFFIX}"
+
+
+def _register() -> None:
+    """Output types that are named tuples, for the serialized tree structures (once)."""
+    global _registered
+    if _registered:
+        return
+    import jax
+    from ._system import ClosedLoop, Vertex
+
+    for t in (ClosedLoop, Vertex):
+        try:
+            jax.export.register_namedtuple_serialization(t, serialized_name=f"jaxdelay.{t.__name__}")
+        except ValueError:  # already registered
+            pass
+    _registered = True
+
+
+def _load_or_export(jitted, name, key, args, static):
+    """The jitted call of the exported function: from its file, else exported now (and written)."""
+    import jax
+
+    try:
+        _register()
+    except Exception:  # noqa: BLE001
+        return None
+
+    path = _path(name, key)
+    try:
+        exp = _read(path, key)
+        if exp is not None:
+            stats["hits"] += 1
+            return jax.jit(exp.call)
+    except Exception:  # noqa: BLE001 - a corrupt or foreign file: export again and replace it
+        pass
+    try:
+        sds = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype,
+                                                                    weak_type=bool(getattr(x, "weak_type", False))), args)
+        exp = jax.export.export(jitted)(*sds, **static)
+        payload = exp.serialize()
+        stats["exports"] += 1
+    except Exception:  # noqa: BLE001 - not exportable (or no flatbuffers): plain jit
+        stats["fallbacks"] += 1
+        return None
+    try:
+        _write(path, key, payload)
+    except Exception:  # noqa: BLE001 - a read-only or full disk: still use it in this process
+        pass
+    return jax.jit(exp.call)
+
+
+def _read(path: Path, key: str):
+    import jax
+
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None
+    head = FORMAT + key.encode() + b"\n"
+    if not data.startswith(head):
+        raise ValueError("not this entry")
+    digest, payload = data[len(head):len(head) + 64], data[len(head) + 65:]
+    if hashlib.sha256(payload).hexdigest().encode() != digest:
+        raise ValueError("checksum")
+    return jax.export.deserialize(bytearray(payload))
+
+
+def _write(path: Path, key: str, payload) -> None:
+    payload = bytes(payload)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(FORMAT + key.encode() + b"\n" + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
+    os.replace(tmp, path)   # atomic: a concurrent reader sees the old file or the whole new one
