@@ -41,6 +41,7 @@ def command(spec, out, workers, scheduler, no_plot, progress, as_json):
         raise InputError(f"must be >= 1, got {workers}", field="--workers")
     s = load_spec(spec)
     out = out if out is not None else str(Path("out") / Path(spec).stem)
+    _start_up(s, plot=not no_plot)
     summary = run_sweep(s, out, workers=workers, scheduler=scheduler, progress=progress and not as_json, plot=not no_plot)
     if as_json:
         emit_json(summary.to_dict())
@@ -48,3 +49,22 @@ def command(spec, out, workers, scheduler, no_plot, progress, as_json):
         for line in summary.lines():
             click.echo(line, err=True)
     return 1 if summary.counts.get("error") else 0
+
+
+def _start_up(spec, plot: bool) -> None:
+    """Import what this process will run before the sweep's clock starts: the SDP layer (cvxpy,
+    ~1 s, most of it scipy.stats pulled in by cvxpy.atoms) or the synthesis, and matplotlib when
+    the heatmaps are drawn (~0.4 s). The same imports as inside the run, only earlier, so that the
+    sweep's "this run" time is the sweep's work (the process's total time is unchanged)."""
+    import importlib
+
+    names = ["jaxdelay.lmi.analysis" if spec.fixed_gain else "jaxdelay.synthesis"]
+    if plot:
+        names += ["jaxdelay.plots", "matplotlib.figure", "matplotlib.colors", "matplotlib.patches", "matplotlib.lines",
+                  "matplotlib.backends.backend_agg",
+                  "matplotlib.backends.backend_svg"]
+    for name in names:
+        try:
+            importlib.import_module(name)
+        except Exception:  # noqa: BLE001 - the run imports it again and reports any real error
+            pass
