@@ -36,7 +36,7 @@ SUFFIX = ".jaxexport"
 
 _dir: Path | None = None
 _lock = threading.Lock()
-_calls: dict = {}        # key -> jitted call of the exported function (or None: use the jitted one)
+_calls: dict = {}        # (name, tree, avals, statics, x64) -> jitted call of the exported function (None: plain jit)
 _source: str | None = None
 _registered = False
 stats = {"hits": 0, "exports": 0, "fallbacks": 0}   # disk loads, new exports, errors that fell back
@@ -87,13 +87,13 @@ def cached(jitted, name: str | None = None):
     def call(*args, **static):
         if _dir is None:
             return jitted(*args, **static)
-        f = _lookup(jitted, fname, args, static)
+        fast, f = _lookup(jitted, fname, args, static)
         if f is not None:
             try:
                 return f(*args)
             except Exception:  # noqa: BLE001 - e.g. an incompatible module: never worse than plain jit
                 stats["fallbacks"] += 1
-                _calls[_key(fname, args, static)] = None
+                _calls[fast] = None
         return jitted(*args, **static)
 
     call.jitted = jitted
@@ -101,30 +101,42 @@ def cached(jitted, name: str | None = None):
 
 
 def _lookup(jitted, name, args, static):
+    """(in-memory key, the exported function's call or None) for concrete arrays; (None, None)
+    under a trace or for arguments that are not arrays."""
     import jax
 
     try:
-        leaves = jax.tree_util.tree_leaves(args)
-        if any(isinstance(x, jax.core.Tracer) for x in leaves) or not all(hasattr(x, "dtype") and hasattr(x, "shape")
-                                                                           for x in leaves):
-            return None
-        key = _key(name, args, static)
+        leaves, tree = jax.tree_util.tree_flatten(args)
+        if any(isinstance(x, jax.core.Tracer) or not (hasattr(x, "dtype") and hasattr(x, "shape")) for x in leaves):
+            return None, None
+        fast = (name, tree, tuple(_aval(x) for x in leaves), tuple(sorted(static.items())),
+                bool(jax.config.jax_enable_x64))
+        hash(fast)
     except Exception:  # noqa: BLE001
-        return None
-    if key in _calls:
-        return _calls[key]
-    with _lock:
-        if key not in _calls:
-            _calls[key] = _load_or_export(jitted, name, key, args, static)
-    return _calls[key]
+        return None, None
+    if fast not in _calls:
+        with _lock:
+            if fast not in _calls:
+                try:
+                    key = _key(name, args, static)
+                except Exception:  # noqa: BLE001
+                    _calls[fast] = None
+                else:
+                    _calls[fast] = _load_or_export(jitted, name, key, args, static)
+    return fast, _calls[fast]
+
+
+def _aval(x):
+    return tuple(x.shape), str(x.dtype), bool(getattr(x, "weak_type", False))
 
 
 def _key(name, args, static) -> str:
+    """The entry's file key (see the module docstring)."""
     import jax
     import jaxlib
 
     leaves, tree = jax.tree_util.tree_flatten(args)
-    avals = [(tuple(x.shape), str(x.dtype), bool(getattr(x, "weak_type", False))) for x in leaves]
+    avals = [_aval(x) for x in leaves]
     parts = (name, str(tree), avals, sorted((k, repr(v)) for k, v in static.items()), jax.__version__,
              jaxlib.__version__, _package_source(), bool(jax.config.jax_enable_x64), jax.default_backend(),
              str(jax.config.jax_default_matmul_precision))
