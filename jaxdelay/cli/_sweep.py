@@ -54,11 +54,12 @@ def command(spec, out, workers, scheduler, no_plot, progress, as_json):
 def _start_up(spec, plot: bool) -> None:
     """Import what this process will run before the sweep's clock starts: the SDP layer (cvxpy,
     ~1 s, most of it scipy.stats pulled in by cvxpy.atoms) or the synthesis, and matplotlib when
-    the heatmaps are drawn (~0.4 s). The same imports as inside the run, only earlier, so that the
+    the heatmaps are drawn (~0.4 s), and the MLIR dialect JAX's first lowering loads. The same imports as inside the run, only earlier, so that the
     sweep's "this run" time is the sweep's work (the process's total time is unchanged)."""
     import importlib
 
-    names = ["jaxdelay.lmi.analysis" if spec.fixed_gain else "jaxdelay.synthesis"]
+    names = ["jaxdelay.lmi.analysis" if spec.fixed_gain else "jaxdelay.synthesis",
+             "jaxlib.mlir.dialects.mhlo"]   # loaded lazily by JAX's first lowering (~0.17 s)
     if plot:
         names += ["jaxdelay.plots", "matplotlib.figure", "matplotlib.colors", "matplotlib.patches", "matplotlib.lines",
                   "matplotlib.backends.backend_agg",
