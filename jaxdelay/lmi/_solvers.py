@@ -29,9 +29,25 @@ def default_chain() -> list[str]:
     return [s for s in ("CLARABEL", "MOSEK", "SCS") if s in inst]
 
 
+SCS_IF_NO_POINT = "SCS_IF_NO_POINT"
+"""A chain entry: SCS (as the ``"SCS"`` entry), tried only when no earlier solver of the chain returned a
+point or an inaccurate status. After an inaccurate status :func:`solve` keeps that first point anyway
+(an inaccurate SCS point never replaces it), so the full ``"SCS"`` entry can change the outcome there only
+by a clean ``optimal``; where nothing came back, SCS's point is the only P the next balancing round has."""
+
+DESIGN_CHAIN = ("CLARABEL", SCS_IF_NO_POINT)
+"""The chain of the fixed-gain SDPs inside a design (start certificates, the end point's analysis, the
+descent's re-certification, DOF controller certification). Measured over Examples 1–3 and the own plants
+(every SCS fallback of a design, 38 of them): SCS returned ``optimal_inaccurate`` every time, never a clean
+``optimal``; after an inaccurate Clarabel status its point was never the one kept, so that SCS solve (~1–3
+s) was pure cost; after a Clarabel ``solver_error`` its rough P balanced the next round into a certificate
+(Example 1) or verified itself (own:3, own:4), so SCS stays there. :func:`analyze` keeps the full chain
+(:func:`default_chain`); a user-given chain (``analyze(chain=...)``, Algorithm 1's options) is used as given."""
+
 SOLVER_OPTIONS = {
     "CLARABEL": {},
     "SCS": {"eps": 1e-9, "max_iters": 20000},  # a last resort: more iterations rarely make its point verify
+    SCS_IF_NO_POINT: {"eps": 1e-9, "max_iters": 20000},  # as "SCS" (see SCS_IF_NO_POINT)
     "MOSEK": {},
 }
 
@@ -80,12 +96,14 @@ def solve(problem: cp.Problem, chain: list[str] | None = None, *, accept_inaccur
         # a Ctrl-C the solver's C loop or a gc callback swallowed is acted on here, between
         # solves (a no-op unless the CLI installed its handler)
         raise_if_pending()
+        if name == SCS_IF_NO_POINT and snapshot is not None:
+            continue  # an earlier inaccurate status is kept whatever an inaccurate SCS point says
         t0 = time.perf_counter()
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                if name == "SCS":
-                    _solve_scs(problem, **SOLVER_OPTIONS["SCS"], **kw)
+                if name in ("SCS", SCS_IF_NO_POINT):
+                    _solve_scs(problem, **SOLVER_OPTIONS[name], **kw)
                 else:
                     problem.solve(solver=name, **SOLVER_OPTIONS.get(name, {}), **kw)
             status = problem.status
@@ -96,7 +114,8 @@ def solve(problem: cp.Problem, chain: list[str] | None = None, *, accept_inaccur
         st = getattr(problem, "_solver_stats", None)
         solve_time = float(st.solve_time) if (st is not None and st.solve_time is not None and err is None) else float("nan")
         obj = problem.value if err is None and status in SOLUTION_PRESENT + INACCURATE else None
-        attempts.append(Attempt(name, status, solve_time, wall, None if obj is None else float(obj), err))
+        attempts.append(Attempt("SCS" if name == SCS_IF_NO_POINT else name, status, solve_time, wall,
+                                None if obj is None else float(obj), err))
         if status in SOLUTION_PRESENT or status in INFEASIBLE:
             return status, attempts
         if status in INACCURATE and accept_inaccurate and snapshot is None:

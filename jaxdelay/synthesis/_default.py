@@ -159,13 +159,13 @@ class _Descent:
             return new, False, status
         F = np.asarray(new["F"], float)
         out = solve_fixed_gain(self.plant, self.plant, F, sof_controller(F), self.h_max, self.d, None,
-                               condition_name(False, self.d is not None), T=self.T, rounds=2)
+                               condition_name(False, self.d is not None), T=self.T, rounds=2, chain=_solvers.DESIGN_CHAIN)
         self.solves += out.count
         cert = out.cert
         g_try = g_step * (1 + 10 * RTOL_STEP)
         if cert is None and g_try < self.g_prev * (1 - RTOL_STEP):
             # near the LMI's boundary: ``analyze`` at a γ just above the step's (a margin SDP)
-            r = analyze(self.plant, F, self.h_max, self.d, gamma=g_try, refine=False)
+            r = analyze(self.plant, F, self.h_max, self.d, gamma=g_try, refine=False, chain=list(_solvers.DESIGN_CHAIN))
             self.solves.add(r.attempts, sdp=len(r.attempts))
             cert = r.certificate
         if cert is None or not cert.gamma < self.g_prev:

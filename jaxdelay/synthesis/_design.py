@@ -17,6 +17,7 @@ from .._system import System, augment, dof_to_Fbar, is_collapsed_to_sof
 from ..certificate import Certificate, condition_name, dof_controller, sof_controller
 from ..errors import InputError
 from .._search import largest_h
+from ..lmi._solvers import DESIGN_CHAIN
 from ..lmi.analysis import balancing_transform, certify_values, check_rate, resolve_condition, solve_fixed_gain
 from ..types import ControllerKind, SolveCount
 from ..verification import verify
@@ -86,10 +87,21 @@ def _warm_gain(warm_start, dof, nc):
     return F
 
 
+def _warm_T(warm_start, warm_F, plant):
+    """The balanced coordinates T = P^{-1/2} of the warm start's certificate when ``warm_F`` is its gain on
+    this plant (a neighbour's certificate along h_max: its P balances this SDP too, where the user's
+    coordinates may fail for large gains); None otherwise (the SDP starts in the user's coordinates)."""
+    cert = getattr(warm_start, "certificate", warm_start)
+    if not isinstance(cert, Certificate) or cert.P is None or not np.array_equal(cert.gain(), warm_F):
+        return None
+    P = np.asarray(cert.P, float)
+    return balancing_transform(P) if P.shape == (plant.n, plant.n) else None
+
+
 def _cert_start(system, plant, F, dof, h_max, d, cond, count: SolveCount, T=None):
     """(certificate or None, reasons) of a fixed-gain SDP for ``F`` (first in the coordinates x = T x̃
     when ``T`` is given); its solves are added to ``count``."""
-    out = solve_fixed_gain(system, plant, F, _ctrl(system, F, dof), h_max, d, None, cond, T=T)
+    out = solve_fixed_gain(system, plant, F, _ctrl(system, F, dof), h_max, d, None, cond, T=T, chain=DESIGN_CHAIN)
     count += out.count
     return out.cert, out.reasons
 
@@ -154,8 +166,7 @@ def _run(system, h_max, d, controller: ControllerKind, nc, gamma, condition, opt
     if controller.is_dof:
         r = _design_dof(system, h_max, d, int(nc), gamma, opts, count)
     else:
-        r = _design_sof(system, system, False, h_max, d, gamma, opts, count,
-                        warm_F=_warm_gain(opts.warm_start, False, None))
+        r = _design_sof_h(system, h_max, d, gamma, opts, count, _warm_gain(opts.warm_start, False, None))
     r.notes = notes + r.notes
     r.wall_time = time.perf_counter() - t0
     return r
@@ -192,6 +203,95 @@ def _design_sof(system, plant, dof, h_max, d, gamma, opts: DesignOptions, count:
                        start_info, t0)
 
 
+POOR_GAP = 1e-2     # a design is "poor" when its γ exceeds its gain's constant-delay lower bound by more than this ...
+H_BACK = (0.9, 0.8)  # ... and fewer than ``starts`` starts certified: designs at these fractions of h_max are tried ...
+H_UP_STEPS = 3      # ... and the first that is not poor is continued up to h_max in this many steps (halved on failure)
+
+
+def _design_sof_h(system, h_max, d, gamma, opts: DesignOptions, count, warm_F):
+    """The SOF design at h_max (:func:`_design_sof`), continued in h_max when it is poor (:func:`_poor`):
+    a certificate at a smaller h_max is not valid at h_max, but its gain is a start there that the start
+    search at h_max alone may not find (Example 1: the LMI wants |F| ~ 10⁴ in one direction). Designs at
+    ``H_BACK`` fractions of h_max are tried (cold, as this one); the first that is not poor is walked up
+    to h_max (:func:`_walk_designs_up`). Returns the better certified result; the record is in
+    ``extra["h_continuation"]``."""
+    r = _design_sof(system, system, False, h_max, d, gamma, opts, count, warm_F=warm_F)
+    poor, gap = _poor(system, r, h_max, gamma, opts)
+    if not poor:
+        return r
+    rec = {"trigger": "no certificate" if gap is None else f"γ / lower bound = {1 + gap:.4g}", "probes": [],
+           "steps": [], "gamma": None}
+    r.extra["h_continuation"] = rec
+    t0 = time.perf_counter()
+    for frac in H_BACK:
+        h0 = h_max * frac
+        r0 = _design_sof(system, system, False, h0, d, None, opts, count, warm_F=warm_F)
+        p0, g0 = _poor(system, r0, h0, None, opts)
+        rec["probes"].append({"h_max": h0, "gamma": r0.gamma, "gap": g0})
+        if r0.certified and not p0 and (gap is None or g0 < gap / 2):
+            break
+    else:
+        rec["wall_time"] = time.perf_counter() - t0
+        return r
+    c = _walk_designs_up(system, r0.certificate, h0, h_max, d, gamma, opts, count, rec["steps"])
+    rec["wall_time"] = time.perf_counter() - t0
+    if c is None or (r.certified and c.gamma >= r.gamma) or (not r.certified and r.certificate is not None
+                                                             and c.gamma >= r.certificate.gamma):
+        return r
+    rec["gamma"] = c.gamma
+    ok = gamma is None or c.gamma <= gamma * (1 + 1e-9)
+    r.certified, r.gamma, r.certificate, r.controller = ok, c.gamma, c, c.controller
+    r.status, r.reasons = ("certified", []) if ok else (
+        "not_certified", [f"best certified γ {c.gamma:.6g} is above the requested {gamma:.6g}"])
+    r.notes.append(f"continued in h_max from the design at h_max = {h0:.4g} (γ {r0.gamma:.6g}): "
+                   f"γ {c.gamma:.6g} here ({rec['trigger']} before)")
+    return r
+
+
+def _poor(system, r, h_max, gamma, opts: DesignOptions):
+    """(poor, relative gap of γ over its gain's constant-delay lower bound or None): a design is poor when
+    it reached no requested γ and either certified nothing or certified γ > (1 + POOR_GAP) × that lower
+    bound with fewer than ``opts.starts`` certified starts (the start search struggled). Never for a
+    design that explores nothing (continuation steps, sweeps)."""
+    if not opts.explore or (r.certified and gamma is not None):
+        return False, None
+    if r.certificate is None:
+        return True, None
+    from ..sweep._screen import frozen_norm
+
+    lb = frozen_norm(system, r.certificate.gain(), h_max)
+    gap = r.certificate.gamma / lb - 1 if math.isfinite(lb) and lb > 0 else None
+    few = (r.start or {}).get("certified_starts", 0) < max(opts.starts, 1)
+    return gap is not None and gap > POOR_GAP and few, gap
+
+
+def _walk_designs_up(system, cert, h0, h_max, d, gamma, opts: DesignOptions, count, steps):
+    """From ``cert`` at h0 < h_max to h_max in H_UP_STEPS steps: at each, the last gain is certified at the
+    next h_max (balanced by the last P) and a design descends from that certificate (no exploration); a
+    step whose jump does not certify is halved (at most 4 times in a row). Returns the certificate at
+    h_max or None; ``steps`` receives (h_max, γ) of each step."""
+    cond = condition_name(False, d is not None)
+    h, step, fails = h0, (h_max - h0) / H_UP_STEPS, 0
+    sub = opts.with_(explore=False, starts=1, max_iter=opts.budget(30), warm_start=None)
+    while h < h_max * (1 - 1e-12):
+        nxt = h_max if h + step >= h_max * (1 - 1e-9) else h + step
+        cj, _ = _cert_start(system, system, cert.gain(), False, nxt, d, cond, count, T=balancing_transform(cert.P))
+        if cj is None:
+            fails += 1
+            if fails > 4:
+                return None
+            step /= 2
+            continue
+        fails = 0
+        rj = _design_sof(system, system, False, nxt, d, gamma if nxt >= h_max else None, sub, count, start_cert=cj)
+        cert = rj.certificate if rj.certificate is not None and rj.certificate.gamma < cj.gamma else cj
+        h = nxt
+        steps.append((h, cert.gamma))
+        if opts.progress:
+            opts.progress({"iteration": 0, "gamma": cert.gamma, "lambda": None, "phase": f"continuation h_max={h:.4g}"})
+    return cert
+
+
 def _starting_certificates(system, plant, dof, h_max, d, cond, gamma, opts: DesignOptions, warm_F, start_cert, count):
     """(candidates [(cert, origin)], screened gains [(lower bound, F)]) of step 1."""
     candidates = []
@@ -199,6 +299,9 @@ def _starting_certificates(system, plant, dof, h_max, d, cond, gamma, opts: Desi
         candidates.append((start_cert, "sof embedding"))
     if warm_F is not None:
         c, _ = _cert_start(system, plant, warm_F, dof, h_max, d, cond, count)
+        T = None if c is not None else _warm_T(opts.warm_start, warm_F, plant)
+        if T is not None:  # the user's coordinates failed: those the warm start's P balances
+            c, _ = _cert_start(system, plant, warm_F, dof, h_max, d, cond, count, T=T)
         if c is not None:
             candidates.append((c, "warm start"))
     screened = []
@@ -322,7 +425,7 @@ def _finish(system, plant, F, vals, dof, h_max, d, cond, count):
     """
     ctrl = _ctrl(system, F, dof)
     cert, _, _ = certify_values(system, ctrl, vals, h_max, d, None, cond, {"method": "default"})
-    out = solve_fixed_gain(system, plant, F, ctrl, h_max, d, None, cond)
+    out = solve_fixed_gain(system, plant, F, ctrl, h_max, d, None, cond, chain=DESIGN_CHAIN)
     count += out.count
     c2 = out.cert
     cands = [x for x in (cert, c2) if x is not None]
@@ -551,7 +654,7 @@ def _sof_stage(system, h_max, d, gamma, opts: DesignOptions, count):
     if warm_sof is None:
         warm_sof = _sof_part(warm_start, system)
     half = max(total // 2, 1)
-    sof = _design_sof(system, system, False, h_max, d, gamma, opts.with_(max_iter=half), count, warm_F=warm_sof)
+    sof = _design_sof_h(system, h_max, d, gamma, opts.with_(max_iter=half), count, warm_sof)
     return sof, total - half
 
 

@@ -567,6 +567,7 @@ def certify_controller(system: System, controller: Controller, h_max: float, d, 
     its SDPs, reasons).
     """
     from ..certificate import dof_controller
+    from ..lmi._solvers import DESIGN_CHAIN
     from ..lmi.analysis import balancing_transform, lyapunov_guess, solve_fixed_gain
 
     ctrl, _ = balance_controller(controller)
@@ -577,7 +578,7 @@ def certify_controller(system: System, controller: Controller, h_max: float, d, 
     best, solves, reasons = None, SolveCount(), []
     for T in tries:
         out = solve_fixed_gain(system, plant, ctrl.Fbar, dof_controller(ctrl.Fbar, ctrl.m, ctrl.p), h_max, d, None,
-                               condition, T=T)
+                               condition, T=T, chain=DESIGN_CHAIN)
         cert, why = out.cert, out.reasons
         solves += out.count
         if cert is not None and (best is None or cert.gamma < best.gamma):
