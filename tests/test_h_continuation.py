@@ -1,0 +1,74 @@
+"""Continuation in h_max inside a SOF design (:func:`jaxdelay.synthesis._design._design_sof_h`): a poor
+design at h_max is replaced by one walked up from a smaller h_max when that certifies a smaller γ."""
+import math
+import types
+
+import numpy as np
+import pytest
+
+from jaxdelay import load_system
+from jaxdelay.synthesis import _design, design
+from jaxdelay.synthesis._options import DesignOptions
+from jaxdelay.types import SolveCount
+from jaxdelay.verification import verify
+
+EX2 = load_system("paper:2")
+
+
+@pytest.fixture(scope="module")
+def low():
+    r = design(EX2, 0.3, max_iter=10, starts=1)
+    assert r.certified
+    return r
+
+
+def test_walk_up_ends_at_h_max_with_a_verified_certificate(low):
+    steps, count = [], SolveCount()
+    c = _design._walk_designs_up(EX2, low.certificate, 0.3, 0.42, None, None, DesignOptions(max_iter=6), count, steps)
+    assert c is not None and c.h_max == pytest.approx(0.42) and verify(EX2, c).certified
+    hs = [h for h, _ in steps]
+    assert hs == sorted(hs) and hs[-1] == pytest.approx(0.42) and len(hs) >= _design.H_UP_STEPS
+    assert count.sdp > 0
+
+
+def test_poor_needs_exploration_and_no_reached_target():
+    res = lambda cert, ok=True, starts=1: types.SimpleNamespace(certificate=cert, certified=ok,
+                                                                 start={"certified_starts": starts})
+    opts = DesignOptions()
+    assert _design._poor(EX2, res(None, False), 0.5, None, opts) == (True, None)
+    assert _design._poor(EX2, res(None, False), 0.5, None, opts.with_(explore=False)) == (False, None)
+
+
+def test_poor_compares_gamma_with_the_lower_bound(low):
+    opts = DesignOptions(starts=3)
+    r = types.SimpleNamespace(certificate=low.certificate, certified=True, start={"certified_starts": 1})
+    poor, gap = _design._poor(EX2, r, 0.3, None, opts)
+    assert gap is not None and gap > 0 and poor == (gap > _design.POOR_GAP)
+    assert _design._poor(EX2, r, 0.3, 100.0, opts) == (False, None)  # the requested γ was reached
+    r.start = {"certified_starts": 3}  # every start certified: the start search did not struggle
+    assert _design._poor(EX2, r, 0.3, None, opts)[0] is False
+
+
+def test_poor_design_is_continued_and_never_worse(monkeypatch):
+    """_poor says poor at h_max only: the design at the first H_BACK fraction is walked up; the result is
+    the better of both, verified at h_max, with the record in extra["h_continuation"]."""
+    h = 0.45
+    plain = design(EX2, h, max_iter=8, starts=1)
+    real = _design._poor
+    monkeypatch.setattr(_design, "_poor", lambda s, r, hh, g, o: (True, 0.5) if hh == h else (False, 0.0))
+    r = design(EX2, h, max_iter=8, starts=1)
+    monkeypatch.setattr(_design, "_poor", real)
+    rec = r.extra["h_continuation"]
+    assert [p["h_max"] for p in rec["probes"]] == [pytest.approx(h * _design.H_BACK[0])]
+    assert rec["steps"] and rec["steps"][-1][0] == pytest.approx(h)
+    assert r.certified and r.certificate.h_max == h and verify(EX2, r.certificate).certified
+    assert r.gamma <= plain.gamma * (1 + 1e-9)
+    assert (rec["gamma"] is not None) == any("continued in h_max" in n for n in r.notes)
+
+
+def test_warm_T_only_for_the_warm_certificates_own_gain(low):
+    c = low.certificate
+    T = _design._warm_T(c, c.gain(), EX2)
+    assert T is not None and np.allclose(T.T @ c.P @ T, np.eye(EX2.n), atol=1e-6)
+    assert _design._warm_T(c, 2 * c.gain(), EX2) is None
+    assert _design._warm_T(None, c.gain(), EX2) is None
