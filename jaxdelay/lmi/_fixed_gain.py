@@ -292,10 +292,12 @@ def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=Non
     last_reasons, status, solver, g_solver = ["no solve"], "no_solve", None, None
     condition = cond if isinstance(cond, Condition) else get_condition(cond, dof=ctrl.get("kind") == "dof", d=d)
     for k in range(max(1, rounds)):
-        # the full fallback chain on the first and last rounds (SCS's rough point is enough to balance
-        # from); Clarabel alone in between, where re-balancing can still help
+        # the full fallback chain (the default one or a design's, DESIGN_CHAIN) on the first and last rounds
+        # (SCS's rough point is enough to balance from); Clarabel alone in between, where re-balancing can
+        # still help; a chain the caller chose, on every round
+        default = chain is None or tuple(chain) == _solvers.DESIGN_CHAIN
         status, attempts, vals = _solve_round(plant, condition, eps, T, F, h_max, d,
-                                              chain if (chain is not None or k in (0, rounds - 1)) else ("CLARABEL",))
+                                              chain if (not default or k in (0, rounds - 1)) else ("CLARABEL",))
         all_attempts += attempts
         count.add(attempts)
         solver = attempts[-1].solver if attempts else None

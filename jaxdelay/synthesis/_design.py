@@ -819,7 +819,13 @@ class _DesignsAlongH:
         wc = getattr(self.warm, "certificate", self.warm)
         settled = wc is not None and getattr(wc, "gamma", math.inf) <= self.gamma * (1 + 1e-9)
         o = self.opts.with_(warm_start=self.warm, explore=not settled) if self.opts.method == "default" else self.opts
-        r = design(self.system, h, self.d, gamma=self.gamma, options=o, **self.problem)
+        # the default method minimises γ at each h_max: a design stopped at the first γ ≤ gamma leaves no
+        # margin to the next, larger h_max, and its warm start there stalls just above gamma (Example 1)
+        minimise = self.opts.method == "default"
+        r = design(self.system, h, self.d, gamma=None if minimise else self.gamma, options=o, **self.problem)
+        if minimise and r.certified and r.gamma > self.gamma * (1 + 1e-9):
+            r.certified, r.status = False, "not_certified"
+            r.reasons = [f"best certified γ {r.gamma:.6g} is above the requested {self.gamma:.6g}"]
         self.iters += r.iterations
         self.count += r.solves
         self.hist.append({"h_max": h, "certified": r.certified, "gamma": r.gamma, "iterations": r.iterations})
