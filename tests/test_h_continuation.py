@@ -72,3 +72,31 @@ def test_warm_T_only_for_the_warm_certificates_own_gain(low):
     assert T is not None and np.allclose(T.T @ c.P @ T, np.eye(EX2.n), atol=1e-6)
     assert _design._warm_T(c, 2 * c.gain(), EX2) is None
     assert _design._warm_T(None, c.gain(), EX2) is None
+
+
+def _fake_result(h, gamma, cert_gamma=None):
+    from jaxdelay.synthesis._result import DesignResult
+
+    cert = None if gamma is None else types.SimpleNamespace(gamma=gamma, h_max=h)
+    return DesignResult(gamma is not None, gamma, h, None, cert, 3, [], "certified" if gamma else "not_certified", 0.0,
+                        None, [], "default", solves=SolveCount(2, 2))
+
+
+def test_designs_along_h_minimise_and_explore_when_the_warm_start_fails(monkeypatch):
+    """design_max_h's designs minimise γ (no γ target: a design stopped at the first γ <= gamma left no
+    margin for the next h_max), and a failed warm-started (non-exploring) design is redone exploring."""
+    calls = []
+
+    def fake(system, h, d, *, gamma=None, options=None, **kw):
+        calls.append((h, gamma, options.explore))
+        if h <= 1.0:
+            return _fake_result(h, 0.09)
+        return _fake_result(h, 0.11 if not options.explore else 0.095)  # only the exploring design reaches γ
+
+    monkeypatch.setattr(_design, "design", fake)
+    run = _design._DesignsAlongH(EX2, 0.1, None, {}, DesignOptions(), None)
+    assert run(1.0) and calls[-1] == (1.0, None, True)
+    assert run(1.5)
+    assert calls[-2:] == [(1.5, None, False), (1.5, None, True)]
+    assert run.best.h_max == 1.5 and run.iters == 9 and run.count.sdp == 6
+    assert run(0.5) and calls[-1] == (0.5, None, False)  # the warm start certified: no second design

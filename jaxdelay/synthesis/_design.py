@@ -822,10 +822,14 @@ class _DesignsAlongH:
         # the default method minimises γ at each h_max: a design stopped at the first γ ≤ gamma leaves no
         # margin to the next, larger h_max, and its warm start there stalls just above gamma (Example 1)
         minimise = self.opts.method == "default"
-        r = design(self.system, h, self.d, gamma=None if minimise else self.gamma, options=o, **self.problem)
-        if minimise and r.certified and r.gamma > self.gamma * (1 + 1e-9):
-            r.certified, r.status = False, "not_certified"
-            r.reasons = [f"best certified γ {r.gamma:.6g} is above the requested {self.gamma:.6g}"]
+        r = self._design(h, o, minimise)
+        if settled and not r.certified and self.opts.explore and minimise:
+            # the warm start alone failed: its gain may be a poor local optimum for this h_max (Example 1's
+            # design at 0.5 ends 0.09 % above its lower bound, and its gain stalls above γ at 0.75); explore
+            # here too, the warm start among the starts
+            self.iters += r.iterations
+            self.count += r.solves
+            r = self._design(h, o.with_(explore=True), minimise)
         self.iters += r.iterations
         self.count += r.solves
         self.hist.append({"h_max": h, "certified": r.certified, "gamma": r.gamma, "iterations": r.iterations})
@@ -836,6 +840,14 @@ class _DesignsAlongH:
             self.best = r
             self.warm = r
         return r.certified
+
+    def _design(self, h, o, minimise) -> DesignResult:
+        """One design at h (minimising γ, then judged against gamma, or at gamma)."""
+        r = design(self.system, h, self.d, gamma=None if minimise else self.gamma, options=o, **self.problem)
+        if minimise and r.certified and r.gamma > self.gamma * (1 + 1e-9):
+            r.certified, r.status = False, "not_certified"
+            r.reasons = [f"best certified γ {r.gamma:.6g} is above the requested {self.gamma:.6g}"]
+        return r
 
     def continue_up(self, hi, rtol, h_cap, steps: int = CONTINUATION_STEPS):
         """Continuation past the bisection: the designs that failed at the upper end started from a
