@@ -787,7 +787,9 @@ def design_max_h(system: System, gamma: float, d: float | None = None, *, h_star
     """The largest h_max at which a controller with certified γ ≤ ``gamma`` was found.
 
     Brackets from ``h_start`` (doubling up / halving down), then bisects to relative width ``rtol``;
-    each design is warm-started from the largest certified one so far (default method). Then a
+    each design is warm-started from the largest certified one so far (default method: it minimises γ,
+    so that the next warm start has a margin below ``gamma``, and a warm-started design that fails is
+    redone exploring, the warm start among its starts). Then a
     continuation: h_max is stepped up by 2·rtol from the largest certified value while that certifies
     (up to :data:`CONTINUATION_STEPS` designs), since the failures that closed the bracket started far
     below it. The LMI
