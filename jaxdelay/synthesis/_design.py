@@ -204,7 +204,8 @@ def _design_sof(system, plant, dof, h_max, d, gamma, opts: DesignOptions, count:
 
 
 POOR_GAP = 1e-2     # a design is "poor" when its γ exceeds its gain's constant-delay lower bound by more than this ...
-H_BACK = (0.9, 0.8)  # ... and fewer than ``starts`` starts certified: designs at these fractions of h_max are tried ...
+H_BACK = (0.9,)      # ... and fewer than ``starts`` starts certified: designs at these fractions of h_max are tried
+# (one: on own:1, where the gap is the condition's conservatism, each probe is a wasted design) ...
 H_UP_STEPS = 3      # ... and the first that is not poor is continued up to h_max in this many steps (halved on failure)
 
 
