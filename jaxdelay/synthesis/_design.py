@@ -780,7 +780,8 @@ def _sof_part(warm_start, system):
     return None
 
 
-CONTINUATION_STEPS = 8  # designs tried past the bisection's bracket (see _DesignsAlongH.continue_up)
+CONTINUATION_STEPS = 12  # designs tried past the bisection's bracket (see _DesignsAlongH.continue_up) ...
+CONTINUATION_MAX_STEP = 0.08  # ... and their largest relative step in h_max
 
 
 def design_max_h(system: System, gamma: float, d: float | None = None, *, h_start: float | None = None, rtol: float = 1e-2,
@@ -791,9 +792,9 @@ def design_max_h(system: System, gamma: float, d: float | None = None, *, h_star
     each design is warm-started from the largest certified one so far (default method: it minimises γ,
     so that the next warm start has a margin below ``gamma``, and a warm-started design that fails is
     redone exploring, the warm start among its starts). Then a
-    continuation: h_max is stepped up by 2·rtol from the largest certified value while that certifies
-    (up to :data:`CONTINUATION_STEPS` designs), since the failures that closed the bracket started far
-    below it. The LMI
+    continuation: h_max is stepped up from the largest certified value, by 2·rtol at first, the step
+    doubled after each certified design and halved after each failure (up to
+    :data:`CONTINUATION_STEPS` designs), since the failures that closed the bracket started far below it. The LMI
     need not be monotone in h_max, so this is the largest value met, not a proof that none above
     exists. Other keyword arguments are those of :func:`design` (``options=`` included);
     ``progress`` receives one entry per design.
@@ -854,13 +855,23 @@ class _DesignsAlongH:
 
     def continue_up(self, hi, rtol, h_cap, steps: int = CONTINUATION_STEPS):
         """Continuation past the bisection: the designs that failed at the upper end started from a
-        certificate far below it. Step h_max up by 2·rtol from the best certified one, warm-started from
-        it, while that certifies (at most ``steps`` times). Returns the new upper end tried."""
+        certificate far below it. Step h_max up from the best certified one, warm-started from it, by a
+        relative step that starts at 2·rtol, doubles after each certified design (at most
+        CONTINUATION_MAX_STEP) and halves after each failure (stopping below rtol), for at most ``steps``
+        designs. Returns the largest h_max tried that did not certify (or ``hi``)."""
+        step = 2 * rtol
         for _ in range(steps if self.best is not None and hi is not None else 0):
-            h = self.best.h_max * (1 + 2 * rtol)
-            if h > h_cap or not self(h):
-                return max(hi, h) if h <= h_cap else hi
-            hi = max(hi, h * (1 + 2 * rtol))
+            h = self.best.h_max * (1 + step)
+            if h > h_cap:
+                break
+            if self(h):
+                hi = max(hi, h * (1 + rtol))
+                step = min(2 * step, CONTINUATION_MAX_STEP)
+            else:
+                hi = max(hi, h) if self.best.h_max < h else hi
+                step /= 2
+                if step < rtol:
+                    break
         return hi
 
     def result(self, hi, wall) -> DesignResult:
