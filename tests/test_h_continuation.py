@@ -100,3 +100,22 @@ def test_designs_along_h_minimise_and_explore_when_the_warm_start_fails(monkeypa
     assert calls[-2:] == [(1.5, None, False), (1.5, None, True)]
     assert run.best.h_max == 1.5 and run.iters == 9 and run.count.sdp == 6
     assert run(0.5) and calls[-1] == (0.5, None, False)  # the warm start certified: no second design
+
+
+def test_continue_up_grows_its_step_while_designs_certify(monkeypatch):
+    """Past the bracket, the step doubles after each certified design and halves after a failure: with
+    everything up to 1.3 certifiable it gets within a few rtol of 1.3 in at most CONTINUATION_STEPS designs."""
+    hs = []
+
+    def fake(system, h, d, *, gamma=None, options=None, **kw):
+        hs.append(h)
+        return _fake_result(h, 0.09 if h <= 1.3 else None)
+
+    monkeypatch.setattr(_design, "design", fake)
+    run = _design._DesignsAlongH(EX2, 0.1, None, {}, DesignOptions(), None)
+    assert run(1.0)
+    hs.clear()
+    hi = run.continue_up(1.02, 0.01, 100.0)
+    assert 1.25 < run.best.h_max <= 1.3 and hi > 1.3
+    assert len(set(hs)) <= _design.CONTINUATION_STEPS  # (a failed warm design is redone exploring: two calls)
+    assert hs[1] / hs[0] > 1.03  # the second step is larger than the first (2·rtol)
