@@ -177,7 +177,6 @@ def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=
     ``options.max_iter`` steps, default 12).
     """
     from ..lmi.analysis import resolve_condition
-    from ._design import _warm_gain
 
     t0, opts = time.perf_counter(), (DesignOptions() if options is None else options)
     dof = controller == "dof"
@@ -185,12 +184,7 @@ def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=
     notes = list(notes) + more
     plant = augment(system, int(nc)) if dof else system
     solves, log = SolveCount(), []
-    wF = _warm_gain(opts.warm_start, dof, nc)
-    c = None if wF is None else _certify(system, plant, wF, dof, h_max, d, cond, solves)
-    cands = [] if c is None else [(c, "warm start")]
-    wc = getattr(opts.warm_start, "certificate", opts.warm_start)
-    if wF is not None and wc.h_max == h_max and wc.condition != cond.name:
-        cands += embedded_start(system, plant, wc, dof, h_max, d, cond, solves)
+    cands = _warm_candidates(system, plant, opts.warm_start, dof, nc, h_max, d, cond, solves)
     if opts.explore or not cands:
         c, base_log, base_notes = _paper_condition_start(system, plant, h_max, d, cond, dict(controller=controller, nc=nc),
                                                          opts, solves)
@@ -210,6 +204,23 @@ def design_under_condition(system, h_max, d, condition, *, controller="sof", nc=
     return DesignResult(ok, best.gamma, h_max, d, best, len(lg), hist, "certified" if ok else "not_certified",
                         time.perf_counter() - t0, best.controller, reasons, "default", cond.name, solves, log + lg, None,
                         notes, {"chosen": origin, "certified_starts": len(cands)})
+
+
+def _warm_candidates(system, plant, warm_start, dof, nc, h_max, d, cond, solves: SolveCount) -> list:
+    """The warm start's gain certified under ``cond`` by a fixed-gain SDP and, when the warm start is a
+    certificate of another condition at this h_max, its embedding (:func:`embedded_start`): a list of
+    (certificate, origin); every SDP is added to ``solves``."""
+    from ._design import _warm_gain
+
+    wF = _warm_gain(warm_start, dof, nc)
+    if wF is None:
+        return []
+    c = _certify(system, plant, wF, dof, h_max, d, cond, solves)
+    cands = [] if c is None else [(c, "warm start")]
+    wc = getattr(warm_start, "certificate", warm_start)
+    if wc.h_max == h_max and wc.condition != cond.name:
+        cands += embedded_start(system, plant, wc, dof, h_max, d, cond, solves)
+    return cands
 
 
 def _paper_condition_start(system, plant, h_max, d, cond, problem: dict, opts: DesignOptions, solves: SolveCount):
