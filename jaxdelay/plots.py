@@ -123,7 +123,6 @@ def status_heatmap(result, *, d_index=None, ax=None):
     γ*(h_max) and the proven lower bound drawn on it. Returns the figure."""
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
-    from matplotlib.lines import Line2D
 
     order = ["", "certified", "not_certified", "infeasible", "error"]
     cmap = ListedColormap([STATUS_STYLE[k][0] for k in order])

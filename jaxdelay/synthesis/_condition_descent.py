@@ -16,7 +16,6 @@ So every iterate reported is certified, and γ decreases monotonically.
 """
 from __future__ import annotations
 
-import math
 import time
 
 import cvxpy as cp

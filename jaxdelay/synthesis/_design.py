@@ -716,14 +716,10 @@ def _continued_in_h(system, controller, h_max, d, nc, cond, opts: DesignOptions,
     from ..types import Controller
     from ._norm_design import certify_controller
 
-    for k in (2, 4, 8):
-        cert, _, ns, _ = certify_controller(system, controller, h_max / k, d, cond)
-        count += ns
-        if cert is not None:
-            break
-    else:
+    h, cert = _certified_at_a_fraction(system, controller, h_max, d, cond, count)
+    if cert is None:
         return None
-    h, warm, step = h_max / k, cert, (h_max - h_max / k) / H_STEPS
+    warm, step = cert, (h_max - h) / H_STEPS
     steps = [(h, cert.gamma)]
     extra["h_continuation"] = steps
     for _ in range(H_DESIGNS):
@@ -747,6 +743,19 @@ def _continued_in_h(system, controller, h_max, d, nc, cond, opts: DesignOptions,
     out = rj if rj.certified and rj.certificate is warm else _as_result(rj, warm)
     out.solves = count  # every SDP of the design, the continuation's included
     return out
+
+
+def _certified_at_a_fraction(system, controller, h_max, d, cond, count):
+    """(h, certificate) of ``controller`` by the fixed-controller SDP at the first of h = h_max/2, h_max/4,
+    h_max/8 that certifies, or (None, None); its SDPs are added to ``count``."""
+    from ._norm_design import certify_controller
+
+    for k in (2, 4, 8):
+        cert, _, ns, _ = certify_controller(system, controller, h_max / k, d, cond)
+        count += ns
+        if cert is not None:
+            return h_max / k, cert
+    return None, None
 
 
 def _as_result(r, cert):
