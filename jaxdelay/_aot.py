@@ -161,8 +161,25 @@ def _package_source() -> str:
     return _source
 
 
+def _source_tag() -> str:
+    return hashlib.sha256(_package_source().encode()).hexdigest()[:12]
+
+
 def _path(name, key) -> Path:
-    return _dir / f"{name}-{key[:32]}{SUFFIX}"
+    """``NAME-SOURCE-KEY.jaxexport``: SOURCE tags the package source the entry was exported from."""
+    return _dir / f"{name}-{_source_tag()}-{key[:32]}{SUFFIX}"
+
+
+def _evict_stale(path: Path, name: str) -> None:
+    """Remove ``name``'s entries exported from another package source (an edit or upgrade made them
+    unreachable: their keys can no longer be formed), so the folder does not grow with every edit."""
+    keep = f"{name}-{_source_tag()}-"
+    for old in path.parent.glob(f"{name}-*{SUFFIX}"):
+        if not old.name.startswith(keep) and old.name[len(name) + 1:].count("-") <= 1:  # this name's, not a longer one's
+            try:
+                old.unlink()
+            except OSError:
+                pass
 
 
 def _register() -> None:
@@ -209,6 +226,7 @@ def _load_or_export(jitted, name, key, args, static):
         return None
     try:
         _write(path, key, payload)
+        _evict_stale(path, name)
     except Exception:  # noqa: BLE001 - a read-only or full disk: still use it in this process
         pass
     return jax.jit(exp.call)

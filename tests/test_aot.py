@@ -206,3 +206,24 @@ def test_the_library_leaves_the_cache_off_and_the_cli_opt_outs(tmp_path):
     assert run(JAXDELAY_EXPORT_CACHE="0")[0] == "[None, None]"
     assert run(JAX_ENABLE_COMPILATION_CACHE="false")[0] == "[None, None]"
     assert run(JAX_COMPILATION_CACHE_DIR=str(tmp_path / "mine"))[0] == f"[None, '{tmp_path}/mine-jaxdelay-export']"
+
+
+def test_entries_of_another_package_source_are_evicted(cache, monkeypatch):
+    """After an edit (another source hash) the first export of a function removes that function's entries
+    from the old source, and only those: another shape of the current source and other functions stay."""
+    folder, _ = cache
+    _, _, cl3 = _loops(3, k=3)
+    _, _, cl2 = _loops(4, k=2)
+    monkeypatch.setattr(_aot, "_source", "old-source")
+    _margin_cached(cl3.A, cl3.Ah, newton=3, chunk=8)
+    (folder / f"_margin_batched_other-{'0' * 12}-{'1' * 32}{_aot.SUFFIX}").write_bytes(b"another function")
+    old = sorted(p.name for p in folder.glob("_margin_batched-*"))
+    assert len(old) == 1
+    monkeypatch.setattr(_aot, "_source", "new-source")
+    _aot.clear()
+    _margin_cached(cl3.A, cl3.Ah, newton=3, chunk=8)
+    _margin_cached(cl2.A, cl2.Ah, newton=3, chunk=8)
+    now = sorted(p.name for p in folder.glob("_margin_batched-*"))
+    assert len(now) == 2 and old[0] not in now
+    assert all(p.startswith(f"_margin_batched-{_aot._source_tag()}-") for p in now)
+    assert (folder / f"_margin_batched_other-{'0' * 12}-{'1' * 32}{_aot.SUFFIX}").exists()
