@@ -89,3 +89,28 @@ def test_condition_columns(monkeypatch, capsys):
     with pytest.raises(SystemExit) as e:
         main(["reproduce", "--quiet", "--condition", "jensen"])
     assert e.value.code == 2
+
+
+@pytest.mark.parametrize("warm_gamma, cold_gamma, chosen", [(0.2, 0.1, "cold"), (0.1, 0.2, "warm"), (None, 0.3, "cold")])
+def test_a_warm_started_row_keeps_the_better_of_warm_and_cold(monkeypatch, warm_gamma, cold_gamma, chosen):
+    """A DOF row warm-started from its SOF row is also designed without the warm start (as ``jaxdelay
+    design`` runs it); the better certified result is the row's, with both designs' SDPs counted."""
+    import jaxdelay.synthesis as synthesis
+    from jaxdelay.types import SolveCount
+
+    calls = []
+
+    def fake_design(system, h_max, d, *, warm_start=None, **kw):
+        g = warm_gamma if warm_start is not None else cold_gamma
+        r = _result(g is not None, g if g is not None else 1.0, h_max, 5)
+        r.solves, r.extra = SolveCount(sdp=10 if warm_start is not None else 3), {"which": "warm" if warm_start is not None else "cold"}
+        calls.append(warm_start is not None)
+        return r
+
+    monkeypatch.setattr(synthesis, "design", fake_design)
+    row = PAPER_ROWS[1]
+    r = _reproduce._row_design(None, row, warm=object(), progress=None)
+    assert calls == [True, False] and r.extra["which"] == chosen and r.solves.sdp == 13
+    calls.clear()
+    r = _reproduce._row_design(None, row, warm=None, progress=None)
+    assert calls == [False] and r.solves.sdp == 3

@@ -104,11 +104,29 @@ def _lower_bound(system, row: PaperRow, r: DesignResult):
                   "(root-finder error on a stiff loop); no lower bound")
 
 
+def _row_design(system, row: PaperRow, warm, progress) -> DesignResult:
+    """The row's design at the paper's h_max. With a warm start (a DOF row, from its SOF row) the design
+    is also run as ``jaxdelay design`` runs it, without one, and the better certified result is kept (a
+    warm start from a certificate at another h_max can lead the descent to a worse point: Example 1's
+    DOF row, 0.10035 warm against 0.1001 cold); the SDP counts of both are in its ``solves``."""
+    from . import design
+
+    r = design(system, row.h_max, row.d, controller=row.controller, nc=row.nc, progress=progress, warm_start=warm)
+    if warm is None:
+        return r
+    r2 = design(system, row.h_max, row.d, controller=row.controller, nc=row.nc, progress=progress)
+    best, other = (r2, r) if r2.certified and (not r.certified or r2.gamma < r.gamma) else (r, r2)
+    best.solves += other.solves
+    best.notes.append(f"the better of the designs with and without the SOF row's warm start "
+                      f"(the other: γ {other.gamma if other.certified else 'not certified'})")
+    return best
+
+
 def reproduce_row(row: PaperRow, *, progress=None, max_h: bool = True, sof: ReproduceRow | None = None,
                   condition=None) -> ReproduceRow:
     """One row. A DOF row starts from ``sof`` (the SOF row of the same example): from its design when
     that is at the same h_max ("a DOF design starts from the best SOF"), else from its controller at
-    the largest h_max it certified; its largest-h_max search starts from the SOF row's result at the
+    the largest h_max it certified, and is also designed without that start (:func:`_row_design`); its largest-h_max search starts from the SOF row's result at the
     paper's γ, embedded exactly, so it is never below the SOF's. With ``condition`` (a stronger
     family, e.g. ``"wirtinger"``) the row is also designed under it, warm-started from our design
     under the paper's condition (and its largest-h_max search from that one's result)."""
@@ -124,7 +142,7 @@ def reproduce_row(row: PaperRow, *, progress=None, max_h: bool = True, sof: Repr
         elif sof_m is not None and sof_m.certified:
             warm = sof_m
     t0 = time.perf_counter()
-    r = design(system, row.h_max, row.d, controller=row.controller, nc=row.nc, progress=progress, warm_start=warm)
+    r = _row_design(system, row, warm, progress)
     out = ReproduceRow(row, r, time=time.perf_counter() - t0)
     if r.certified:
         out.lower_bound, out.lower_bound_note = _lower_bound(system, row, r)
