@@ -53,6 +53,12 @@ def balancing_transform(P, floor: float = 1e-12):
     return V @ np.diag(w ** -0.5) @ V.T
 
 
+def balancing_of_state(P, n: int):
+    """:func:`balancing_transform` of the x(t) block of P (n × n): an LK matrix on a stacked state such as
+    [x; ∫x] is balanced on its x(t) part; the coordinates x = T x̃ act on x only."""
+    return balancing_transform(np.asarray(P, float)[:n, :n])
+
+
 def lyapunov_guess(plant: System, F):
     """A rough P for the first balancing when the solver gave no point: the Lyapunov matrix of the
     vertex-mean loop A_c + A_h (the h → 0 limit), or of A_c; None when neither is Hurwitz."""

@@ -22,7 +22,7 @@ from ..certificate import Certificate, dof_controller, sof_controller
 from ..errors import InputError
 from ..types import Controller, SolveCount
 from . import _solvers
-from ._balancing import back_transform, balancing_transform, condition_number, lyapunov_guess, transform_system
+from ._balancing import back_transform, balancing_of_state, balancing_transform, condition_number, lyapunov_guess, transform_system
 from ._builders import EPS, get_problem
 from ._certify import certify_values
 from .conditions import Condition, get_condition
@@ -209,7 +209,7 @@ def _from_start(case: _Case, gamma, start: Certificate, out: FixedGainSolve) -> 
         at = dataclasses.replace(emb[0], gamma=float(gamma))
         cands = [(at, verify(case.system, at))]
     r2 = solve_fixed_gain(case.system, case.plant, case.F, case.ctrl, case.h_max, case.d, gamma, case.cond,
-                          chain=case.chain, eps=case.eps, T=balancing_transform(emb[0].P[:case.plant.n, :case.plant.n]))
+                          chain=case.chain, eps=case.eps, T=balancing_of_state(emb[0].P, case.plant.n))
     out = out._replace(attempts=list(out.attempts) + list(r2.attempts))
     if r2.cert is not None:
         cands.append((r2.cert, r2.report))

@@ -25,7 +25,7 @@ from .._system import augment
 from ..certificate import dof_controller, sof_controller
 from ..lmi import _solvers
 from ..lmi._embed import embed_certificate
-from ..lmi.analysis import (CVX_OPS, EPS, back_transform, balancing_transform, certify_values, lmi_ge, lmi_le,
+from ..lmi.analysis import (CVX_OPS, EPS, back_transform, balancing_of_state, certify_values, lmi_ge, lmi_le,
                             solve_fixed_gain, transform_system)
 from ..lmi.conditions import NUMPY, Condition
 from ..types import SolveCount
@@ -48,8 +48,7 @@ def balance_from(cert, plant):
     """T = P₀^{-1/2} of a certificate's x(t) block (P̃₀ = I): the coordinates in which the SDPs near this
     certificate are solved (:mod:`jaxdelay.lmi._balancing`; as in the paper-condition descent,
     :mod:`jaxdelay.synthesis._default`, which Example 1's gains of order 10⁴ need)."""
-    P = np.asarray(cert.P, float)[:plant.n, :plant.n]
-    return balancing_transform(P)
+    return balancing_of_state(cert.P, plant.n)
 
 
 def embedded_start(system, plant, cert, dof, h_max, d, cond, count: SolveCount):

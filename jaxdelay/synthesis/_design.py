@@ -240,10 +240,7 @@ def _design_sof_h(system, h_max, d, gamma, opts: DesignOptions, count, warm_F):
                                                              and c.gamma >= r.certificate.gamma):
         return r
     rec["gamma"] = c.gamma
-    ok = gamma is None or c.gamma <= gamma * (1 + 1e-9)
-    r.certified, r.gamma, r.certificate, r.controller = ok, c.gamma, c, c.controller
-    r.status, r.reasons = ("certified", []) if ok else (
-        "not_certified", [f"best certified γ {c.gamma:.6g} is above the requested {gamma:.6g}"])
+    _adopt(r, c, gamma)
     r.notes.append(f"continued in h_max from the design at h_max = {h0:.4g} (γ {r0.gamma:.6g}): "
                    f"γ {c.gamma:.6g} here ({rec['trigger']} before)")
     return r
@@ -661,11 +658,8 @@ def _sof_stage(system, h_max, d, gamma, opts: DesignOptions, count):
 
 def _fall_back_to(r: DesignResult, start: Certificate, gamma) -> None:
     """Make ``r`` the exact SOF embedding ``start`` (certified unless above the requested γ)."""
-    r.certified, r.gamma, r.certificate, r.controller, r.status = True, start.gamma, start, start.controller, "certified"
-    r.collapsed_to_sof, r.reasons = True, []
-    if gamma is not None and start.gamma > gamma * (1 + 1e-9):
-        r.certified, r.status = False, "not_certified"
-        r.reasons = [f"best certified γ {start.gamma:.6g} is above the requested {gamma:.6g}"]
+    _adopt(r, start, gamma)
+    r.collapsed_to_sof = True
 
 
 def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOptions, cond, count):
@@ -740,7 +734,7 @@ def _continued_in_h(system, controller, h_max, d, nc, cond, opts: DesignOptions,
         steps.append((h, warm.gamma))
     if h < h_max:
         return None
-    out = rj if rj.certified and rj.certificate is warm else _as_result(rj, warm)
+    out = rj if rj.certified and rj.certificate is warm else _adopt(rj, warm)
     out.solves = count  # every SDP of the design, the continuation's included
     return out
 
@@ -758,28 +752,32 @@ def _certified_at_a_fraction(system, controller, h_max, d, cond, count):
     return None, None
 
 
-def _as_result(r, cert):
-    """``r`` with ``cert`` (at the same h_max) as its certified outcome."""
+def _adopt(r, cert, gamma=None):
+    """``r`` with ``cert`` (at the same h_max) as its outcome: certified, unless above the requested γ."""
     r.certified, r.gamma, r.certificate, r.controller, r.status, r.reasons = \
         True, cert.gamma, cert, cert.controller, "certified", []
+    return _judge(r, gamma)
+
+
+def _judge(r, gamma):
+    """``r``, not certified when its γ is above the requested ``gamma`` (None: nothing requested)."""
+    if gamma is not None and r.certified and r.gamma > gamma * (1 + 1e-9):
+        r.certified, r.status = False, "not_certified"
+        r.reasons = [f"best certified γ {r.gamma:.6g} is above the requested {gamma:.6g}"]
     return r
 
 
 def _dynamics_won(system, r, r2, cert, origin, gamma):
     """``r2`` (the dynamics-started design, from ``cert``) as the result, carrying ``r``'s record."""
     if not r2.certified:  # the descent did not improve on (or lost) its start: keep the start
-        r2.certified, r2.gamma, r2.certificate, r2.controller, r2.status, r2.reasons = \
-            True, cert.gamma, cert, cert.controller, "certified", []
+        _adopt(r2, cert)
     r2.collapsed_to_sof = is_collapsed_to_sof(r2.certificate.gain(), system.m, system.p, rtol=1e-7)
     r2.extra = r.extra
     r2.iterations += r.iterations
     r2.start = dict(r2.start or {}, chosen="norm design (" + origin + ")")
     r2.notes = [n for n in r.notes if "collapsed" not in n]
     r2.log = list(r.log) + [dict(e, branch="dynamics-started") for e in r2.log]
-    if gamma is not None and r2.gamma > gamma * (1 + 1e-9):
-        r2.certified, r2.status = False, "not_certified"
-        r2.reasons = [f"best certified γ {r2.gamma:.6g} is above the requested {gamma:.6g}"]
-    return r2
+    return _judge(r2, gamma)
 
 
 def _sof_part(warm_start, system):
@@ -857,10 +855,7 @@ class _DesignsAlongH:
     def _design(self, h, o, minimise) -> DesignResult:
         """One design at h (minimising γ, then judged against gamma, or at gamma)."""
         r = design(self.system, h, self.d, gamma=None if minimise else self.gamma, options=o, **self.problem)
-        if minimise and r.certified and r.gamma > self.gamma * (1 + 1e-9):
-            r.certified, r.status = False, "not_certified"
-            r.reasons = [f"best certified γ {r.gamma:.6g} is above the requested {self.gamma:.6g}"]
-        return r
+        return _judge(r, self.gamma) if minimise else r
 
     def continue_up(self, hi, rtol, h_cap, steps: int = CONTINUATION_STEPS):
         """Continuation past the bisection: the designs that failed at the upper end started from a
