@@ -252,7 +252,9 @@ def test_never_below_constant_delay_hinf_and_stronger_contains_weaker(seed):
         pytest.skip("corollary1 certifies nothing for this loop")
     g = {c: r.gamma for c, r in res.items()}
     assert all(r.certified for r in res.values()), {c: r.reasons for c, r in res.items()}
-    assert g["bessel-legendre-0"] <= g["corollary1"] * (1 + 1e-6)
+    # each certified γ may sit up to the min-γ refinement's tolerance (GAMMA_RTOL, 1e-4) above its SDP's
+    # optimum: seed 3, Clarabel on the conic data: BL-0 4.664430 (its SDP 4.664383) against Corollary 1 4.664396
+    assert g["bessel-legendre-0"] <= g["corollary1"] * (1 + 1e-4)
     assert g["wirtinger"] <= g["bessel-legendre-0"] * (1 + 1e-4)
     assert g["bessel-legendre-2"] <= g["wirtinger"] * (1 + 1e-4)
     cl = closed_loop(s.vertex(0), F)

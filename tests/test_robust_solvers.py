@@ -3,8 +3,10 @@
 Faults are injected by monkeypatching ``cvxpy.Problem.solve`` (what :func:`jaxdelay.lmi._solvers.solve`
 calls for every solver of the chain): a raised ``SolverError``, inaccurate statuses, NaN in the
 returned matrices, and "optimal" points that do not satisfy the LMI or understate γ. The descent's
-steps reach Clarabel directly (:func:`jaxdelay.lmi._solvers.solve_data`); their faults are injected
-by replacing ``clarabel.DefaultSolver``. The
+steps and the fixed-gain analyses reach Clarabel directly first (:func:`jaxdelay.lmi._solvers.solve_data`);
+their faults are injected by replacing ``clarabel.DefaultSolver``. ``inject`` sends the fixed-gain
+analyses to their cvxpy statement (as when Clarabel fails on the conic data), so that its faults
+reach every solver of the chain. The
 independent check is :func:`jaxdelay.verify.verify` (exact arithmetic) on whatever comes back.
 """
 import json
@@ -55,6 +57,9 @@ def inject(monkeypatch, fault, solvers=None):
         return fault(self, name, real)
 
     monkeypatch.setattr(cp.Problem, "solve", fake)
+    # the fixed-gain analyses: their cvxpy statement, where these faults are injected
+    from jaxdelay.lmi._conic import FixedGainData
+    monkeypatch.setattr(FixedGainData, "data", lambda self, F, coef: None)
     # SCS is called through cvxpy's get_problem_data / solve_via_data (to see its SIGINT status): route
     # it through the patched Problem.solve so that its faults are injected too
     from jaxdelay.lmi import _solvers

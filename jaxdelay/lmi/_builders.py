@@ -91,31 +91,73 @@ def set_fixed_gain(F_param, coef, cond, F, h_max: float, d: float | None):
 class AnalysisProblem:
     """min γ² s.t. a condition's LMIs at every vertex, F fixed (default: Theorem 1 / Corollary 1).
 
-    Built once per (plant, condition); :meth:`solve` sets the gain and the coefficients (h_max⁻²,
-    1 − d, … as the condition declares them, each a DPP ``Parameter``) and re-solves.
+    Built once per (plant, condition). :meth:`solve` hands Clarabel the SDP as conic data
+    (:class:`~jaxdelay.lmi._conic.FixedGainData`: no canonicalisation) when Clarabel leads the chain;
+    when Clarabel fails on it, or another solver leads, the same SDP stated in cvxpy (built on first use,
+    with the gain and the coefficients h_max⁻², 1 − d, … as DPP ``Parameter`` s, re-solved for new
+    values without recompiling) goes through the chain.
     """
 
     def __init__(self, plant: System, condition, eps: float = EPS):
+        from ._conic import FixedGainData
+
         self.condition = cond = as_condition(condition)
         self.plant, self.rate_bound, self.eps = plant, cond.rate_bound, eps
-        self.F, self.coef, self.lk = fixed_gain_parameters(plant, cond)
-        self.gamma2 = cp.Variable(nonneg=True, name="gamma2")
-        cons = condition_lmis(plant, cond, self.F, self.lk, self.coef, self.gamma2, eps)
-        self.problem = cp.Problem(cp.Minimize(self.gamma2), cons)
-        assert self.problem.is_dcp(dpp=True)
+        self.conic = FixedGainData(plant, cond, eps)
+        self._cvx = None
+        self._point = None
+
+    def _statement(self):
+        """(F, coef, lk, γ², problem): the cvxpy statement, built once."""
+        if self._cvx is None:
+            F, coef, lk = fixed_gain_parameters(self.plant, self.condition)
+            gamma2 = cp.Variable(nonneg=True, name="gamma2")
+            cons = condition_lmis(self.plant, self.condition, F, lk, coef, gamma2, self.eps)
+            problem = cp.Problem(cp.Minimize(gamma2), cons)
+            assert problem.is_dcp(dpp=True)
+            self._cvx = (F, coef, lk, gamma2, problem)
+        return self._cvx
+
+    @property
+    def problem(self) -> cp.Problem:
+        """The cvxpy statement (built on first use)."""
+        return self._statement()[-1]
 
     def solve(self, F, h_max: float, d: float | None = None, chain=None):
-        set_fixed_gain(self.F, self.coef, self.condition, F, h_max, d)
-        status, attempts = _solvers.solve(self.problem, chain)
+        F = np.asarray(F, dtype=float)
+        chain = list(chain) if chain else _solvers.default_chain()
+        coef = self.condition.coefficients(float(h_max), d if self.rate_bound else None, NUMPY)
+        data = self.conic.data(F, coef) if chain and chain[0] == "CLARABEL" else None
+        if data is None:
+            status, attempts = _solvers.solve(self._loaded(F, h_max, d), chain)
+            self._point = self._read(F)
+            return status, attempts
+        status, attempts, pt = _solvers.solve_data(data, chain, lambda: (self._loaded(F, h_max, d), lambda: self._read(F)))
+        if isinstance(pt, np.ndarray):
+            mats, g2 = self.conic.unpack(pt) if np.all(np.isfinite(pt)) else ({}, None)
+            pt = LKPoint({k: mats.get(k) for k in ("P", "Q", "R", "S")} | mats, g2, F) if mats else None
+        self._point = pt if pt is not None else LKPoint({k: None for k in ("P", "Q", "R", "S")}, None, F)
         return status, attempts
 
-    def point(self) -> LKPoint:
-        """The solver's point (None entries where it returned none)."""
+    def _loaded(self, F, h_max, d) -> cp.Problem:
+        F_param, coef, _, _, problem = self._statement()
+        set_fixed_gain(F_param, coef, self.condition, F, h_max, d)
+        return problem
+
+    def _read(self, F) -> LKPoint:
+        """The cvxpy statement's point (None entries where it returned none)."""
+        _, _, lk, gamma2, _ = self._statement()
+
         def val(x):
             return None if x is None or x.value is None else np.array(x.value, dtype=float)
-        mats = {k: val(self.lk.get(k)) for k in ("P", "Q", "R", "S")} | {k: val(v) for k, v in self.lk.items()}
-        g2 = None if self.gamma2.value is None else float(self.gamma2.value)
-        return LKPoint(mats, g2, np.array(self.F.value, dtype=float))
+        mats = {k: val(lk.get(k)) for k in ("P", "Q", "R", "S")} | {k: val(v) for k, v in lk.items()}
+        return LKPoint(mats, None if gamma2.value is None else float(gamma2.value), np.array(F, dtype=float))
+
+    def point(self) -> LKPoint:
+        """The point of the last :meth:`solve` (None entries where it returned none)."""
+        if self._point is None:
+            raise RuntimeError("AnalysisProblem.point() before solve()")
+        return self._point
 
     def values(self):
         """The point as a dict name → matrix plus ``gamma2`` (what the descent and certify_values take)."""

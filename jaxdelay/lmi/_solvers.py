@@ -5,6 +5,7 @@ A solver's "optimal" is not a certificate: results from here always go through t
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 import warnings
 
@@ -19,8 +20,15 @@ INACCURATE = (cp.OPTIMAL_INACCURATE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED_INAC
 INFEASIBLE = (cp.INFEASIBLE, cp.UNBOUNDED)
 
 
+@functools.lru_cache(maxsize=1)
+def _installed() -> tuple[str, ...]:
+    return tuple(cp.installed_solvers())
+
+
 def available_solvers() -> list[str]:
-    return list(cp.installed_solvers())
+    """The solvers cvxpy finds installed, looked up once per process (cvxpy imports each candidate's
+    module to tell: ~1 ms a call, paid by every SDP of a design before this cache)."""
+    return list(_installed())
 
 
 def default_chain() -> list[str]:

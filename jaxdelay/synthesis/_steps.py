@@ -22,6 +22,7 @@ import scipy.sparse as sp
 from .._system import System
 from ..lmi import _solvers
 from ..lmi._cache import cached
+from ..lmi._conic import STACKED, Stack, stack as _stack, svec as _svec, sym_basis as _sym_basis
 from ..lmi.analysis import CVX_OPS, EPS
 from ..lmi.conditions import NUMPY, block_sizes, omega, omega_hat
 from ..lmi.conditions._ops import Ops
@@ -31,44 +32,13 @@ def _zero(r, c):
     return np.zeros((r, c))
 
 
-class _Stack(np.ndarray):
-    """A stack of matrices (k × r × c) whose ``.T`` transposes each matrix: lets the one LMI builder
-    (written with ``@``, ``+``, ``*`` and ``.T``) evaluate k points in one NumPy call."""
-
-    @property
-    def T(self):
-        return np.swapaxes(self, -1, -2)
-
-
-def _stack(arr) -> _Stack:
-    return np.asarray(arr, float).view(_Stack)
-
-
 def _hcat(blocks):
     """Horizontal concatenation of matrices or stacks (2-D blocks are broadcast to the stack)."""
     lead = max((np.shape(b)[:-2] for b in blocks), key=len)
     out = np.concatenate([np.broadcast_to(b, lead + np.shape(b)[-2:]) for b in blocks], axis=-1)
-    return out.view(_Stack) if lead else out
+    return out.view(Stack) if lead else out
 
 
-def _stacked_bmat(rows):
-    """np.block for rows of 2-D blocks and stacks of blocks (broadcast to the stack), written into one
-    preallocated array (np.block's checks cost more than the arithmetic at these sizes)."""
-    lead = max((np.shape(b)[:-2] for row in rows for b in row), key=len)
-    hs = [np.shape(row[0])[-2] for row in rows]
-    ws = [np.shape(b)[-1] for b in rows[0]]
-    out = np.empty(lead + (sum(hs), sum(ws)))
-    r0 = 0
-    for row, h in zip(rows, hs):
-        c0 = 0
-        for blk, w in zip(row, ws):
-            out[..., r0:r0 + h, c0:c0 + w] = blk
-            c0 += w
-        r0 += h
-    return out
-
-
-STACKED = Ops(_stacked_bmat, lambda r, c: np.zeros((r, c)), lambda k: np.eye(k), lambda h: 1.0 / (h * h))
 FAST = STACKED  # the same arithmetic as NUMPY for 2-D blocks, without np.block's overhead
 
 
@@ -84,23 +54,6 @@ def remainder_factors(v, dP, dS, dF, n, q, r):
     a = np.asarray(v.Bu).T @ Pi_t
     b = dF @ Psi
     return a, b
-
-
-def _sym_basis(n):
-    """The symmetric basis, E_ii and E_ij + E_ji (i < j), as a stack, in the order of the upper
-    triangle column by column (Clarabel's svec order)."""
-    idx = [(i, j) for j in range(n) for i in range(j + 1)]
-    E = np.zeros((len(idx), n, n))
-    for k, (i, j) in enumerate(idx):
-        E[k, i, j] = E[k, j, i] = 1.0
-    return E
-
-
-def _svec(k):
-    """(rows of vec(M) that svec keeps, their scale): the upper triangle column by column, off-diagonal
-    entries times √2, so that svec(X)'svec(Y) = trace(XY)."""
-    idx = [(i, j) for j in range(k) for i in range(j + 1)]
-    return np.array([i + j * k for i, j in idx]), np.array([1.0 if i == j else math.sqrt(2.0) for i, j in idx])
 
 
 def step_matrix(v, F0, P0, S0, LK, F, h_inv2, gamma2, one_minus_d, decay, tau, ops=NUMPY, C0=None):
@@ -140,29 +93,25 @@ class _AffineMap:
             if name in ("gamma2", "F") else self.names.index(name) * self.nb
 
     def columns(self, v, F0, P0, S0, h_inv2, one_minus_d, decay, tau):
-        """(G, g): G of shape (K², size), g of shape (K²,), K the order of the step matrix."""
+        """(G, g): G of shape (K², size), g of shape (K²,), K the order of the step matrix. One stacked
+        evaluation of :func:`step_matrix`: the zero point first, then every coordinate's unit point."""
         n, m, p, nb, nl = self.n, self.m, self.p, self.nb, len(self.names)
         F0, P0, S0 = (np.asarray(M, float) for M in (F0, P0, S0))
         omd = one_minus_d if self.rate_bound else None
-        Z = np.zeros((n, n))
         C0 = _gain_part(v, F0, P0, S0, decay, FAST)
-        base = step_matrix(v, F0, P0, S0, tuple(Z if k in self.names else None for k in "PQRS"), np.zeros((m, p)),
-                           h_inv2, 0.0, omd, decay, tau, FAST, C0)
-        # one stacked evaluation along every LK coordinate and γ² (the last point), one along F's
-        lk = {k: np.zeros((nl * nb + 1, n, n)) for k in self.names}
-        for t, k in enumerate(self.names):
-            lk[k][t * nb:(t + 1) * nb] = self.E
-        g2 = np.zeros((nl * nb + 1, 1, 1))
-        g2[-1] = 1.0
-        Mx = step_matrix(v, F0, P0, S0, tuple(_stack(lk[k]) if k in lk else None for k in "PQRS"),
-                         _stack(np.zeros((1, m, p))), h_inv2, _stack(g2), omd, decay, tau, STACKED, C0)
-        EF = np.zeros((m * p, m, p))
-        for k in range(m * p):
-            EF[k, k % m, k // m] = 1.0  # column-major vec(F)
-        zs = _stack(np.zeros((1, n, n)))
-        Mf = step_matrix(v, F0, P0, S0, tuple(zs if k in self.names else None for k in "PQRS"), _stack(EF), h_inv2,
-                         _stack(np.zeros((1, 1, 1))), omd, decay, tau, STACKED, C0)
-        D = np.concatenate([np.asarray(Mx), np.asarray(Mf)]) - base
+        k = 1 + self.size
+        lk = {name: np.zeros((k, n, n)) for name in self.names}
+        for t, name in enumerate(self.names):
+            lk[name][1 + t * nb:1 + (t + 1) * nb] = self.E
+        g2 = np.zeros((k, 1, 1))
+        g2[1 + nl * nb] = 1.0
+        EF = np.zeros((k, m, p))
+        for j in range(m * p):
+            EF[2 + nl * nb + j, j % m, j // m] = 1.0  # column-major vec(F)
+        M = np.asarray(step_matrix(v, F0, P0, S0, tuple(_stack(lk[c]) if c in lk else None for c in "PQRS"), _stack(EF),
+                                   h_inv2, _stack(g2), omd, decay, tau, STACKED, C0))
+        base = M[0]
+        D = M[1:] - base
         return D.transpose(0, 2, 1).reshape(D.shape[0], -1).T, base.T.reshape(-1)
 
     def unpack(self, x):

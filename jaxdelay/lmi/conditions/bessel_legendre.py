@@ -192,7 +192,7 @@ def s_tilde(N: int, S, ops):
     """S̃ = diag(S, 3S) for order ≥ 1 pieces, S for Jensen."""
     if N == 0:
         return S
-    n = S.shape[0]
+    n = S.shape[-1]
     return ops.bmat([[S, ops.zeros(n, n)], [ops.zeros(n, n), 3 * S]])
 
 
@@ -231,7 +231,7 @@ def bl_matrix(vertex, F, lk, coef, gamma2, alpha: int, N: int, rate_bound: bool,
     elif rate_bound:
         M = M + E0.T @ lk["Q"] @ E0 - coef["one_minus_d"] * (E1.T @ lk["Q"] @ E1)
     if shift is not None:
-        M = M - shift * (E0.T @ P[:n, :n] @ E0)
+        M = M - shift * (E0.T @ P[..., :n, :n] @ E0)
     if N >= 2:
         M = M + _full_window_terms(lay, N, lk["U"])
         G = lay.E("mu") - alpha * lay.E("ma") - (1 - alpha) * lay.E("mb")
