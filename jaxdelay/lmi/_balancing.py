@@ -35,7 +35,8 @@ def back_transform(vals: dict, T) -> dict:
     for k, M in vals.items():
         if k == "gamma2" or M is None or np.ndim(M) != 2 or M.shape[0] % n or M.shape[1] % n:
             continue
-        L, Rt = np.kron(np.eye(M.shape[0] // n), Ti), np.kron(np.eye(M.shape[1] // n), Ti)
+        L = Ti if M.shape[0] == n else np.kron(np.eye(M.shape[0] // n), Ti)
+        Rt = Ti if M.shape[1] == n else np.kron(np.eye(M.shape[1] // n), Ti)
         X = L.T @ M @ Rt
         out[k] = 0.5 * (X + X.T) if M.shape[0] == M.shape[1] and np.allclose(M, M.T, rtol=0, atol=1e-12 * (1 + np.abs(M).max())) else X
     return out

@@ -84,14 +84,14 @@ def svec(k):
 def psd_rows(M, sign: float, eps: float):
     """Clarabel rows of ``sign``·M − εI ⪰ 0 for a stack M = [M(0); M(e_1); …; M(e_K)] of one affine
     matrix at the zero point and the unit points (symmetrised: (M + M')/2, as cvxpy's ``lmi_le``):
-    (A, b, order) with s = b − A x = svec(sign·M(x) − εI)."""
+    (A dense, b, order) with s = b − A x = svec(sign·M(x) − εI)."""
     M = np.asarray(M)
     M = 0.5 * (M + np.swapaxes(M, -1, -2))
     k = M.shape[-1]
     rk, sk = svec(k)
     flat = M.transpose(0, 2, 1).reshape(M.shape[0], -1)[:, rk] * sk      # svec of each point
     base, cols = flat[0], flat[1:] - flat[0]
-    A = sp.csr_matrix(-sign * cols.T)
+    A = -sign * cols.T
     b = sign * base - eps * np.eye(k).reshape(-1, order="F")[rk] * sk
     return A, b, k
 
@@ -135,8 +135,6 @@ class FixedGainData:
         """The SDP at gain F and the condition's coefficients ``coef`` (floats), or None when a
         builder's stacked evaluation does not match its plain one (or F or a coefficient is not finite)."""
         from ._solvers import ConicData
-        from .conditions import NUMPY
-
         cond, eps = self.condition, self.eps
         F = np.asarray(F, float)
         if not (np.all(np.isfinite(F)) and all(np.isfinite(float(c)) for c in coef.values())):
@@ -154,9 +152,9 @@ class FixedGainData:
         # the check: G x + g at a random x against the builder's own NumPy value there
         x = self._probe
         mats, g2 = self.unpack(x)
-        ref = [M for _, M in cond.positive(mats, NUMPY)]
+        ref = [M for _, M in cond.positive(mats, STACKED)]   # 2-D: the plain evaluation
         for i in range(self.plant.n_vertices):
-            ref += [M for _, M in cond.negative(self.plant.vertex(i), F, mats, coef, g2, ops=NUMPY)]
+            ref += [M for _, M in cond.negative(self.plant.vertex(i), F, mats, coef, g2, ops=STACKED)]
         if len(ref) != len(blocks):
             self.stackable = False
             return None
@@ -175,9 +173,11 @@ class FixedGainData:
             rows_A.append(A)
             b.append(bb)
             cones.append(("psd", k))
-        rows_A.append(sp.csr_matrix(([-1.0], ([0], [self.size - 1])), (1, self.size)))  # γ² ≥ 0
+        nonneg = np.zeros((1, self.size))
+        nonneg[0, -1] = -1.0                                              # γ² ≥ 0
+        rows_A.append(nonneg)
         b.append(np.zeros(1))
         cones.append(("nonneg", 1))
         c = np.zeros(self.size)
         c[-1] = 1.0
-        return ConicData(c, sp.vstack(rows_A).tocsc(), np.concatenate(b), cones)
+        return ConicData(c, sp.csc_matrix(np.concatenate(rows_A)), np.concatenate(b), cones)

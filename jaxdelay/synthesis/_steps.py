@@ -160,41 +160,49 @@ class LinearizedStep:
 
     def data(self):
         """The SDP as :class:`ConicData`: P, R, S, (Q) ⪰ εI; 0 ≤ γ² ≤ cap; −M_i ⪰ εI at every vertex;
-        the gain bound."""
+        the gain bound. A is assembled dense (a few hundred rows here) and converted to CSC once."""
         mp, eps = self.map, self.eps
         k, n, m, p = mp.size, mp.n, mp.m, mp.p
         rows_A, b, cones = [], [], []
         rn, sn = _svec(n)
         for name in mp.names:  # V − εI ⪰ 0: s = svec(V) − ε svec(I) = b − A x
-            rows_A.append(sp.csr_matrix((-sn, (np.arange(len(sn)), mp.offset(name) + np.arange(len(sn)))), (len(sn), k)))
+            blk = np.zeros((len(sn), k))
+            blk[np.arange(len(sn)), mp.offset(name) + np.arange(len(sn))] = -sn
+            rows_A.append(blk)
             b.append(-eps * np.eye(n).reshape(-1, order="F")[rn] * sn)
             cones.append(("psd", n))
         og = mp.offset("gamma2")
-        rows_A.append(sp.csr_matrix(([-1.0, 1.0], ([0, 1], [og, og])), (2, k)))
+        blk = np.zeros((2, k))
+        blk[0, og], blk[1, og] = -1.0, 1.0
+        rows_A.append(blk)
         b.append(np.array([0.0, self.gamma2_cap]))
         cones.append(("nonneg", 2))
         for G, g in self.G:  # −(G x + g) − εI ⪰ 0
             K = int(round(math.sqrt(len(g))))
             rK, sK = _svec(K)
-            rows_A.append(sp.csr_matrix(G[rK] * sK[:, None]))
+            rows_A.append(G[rK] * sK[:, None])
             b.append(-(g[rK] + eps * np.eye(K).reshape(-1, order="F")[rK]) * sK)
             cones.append(("psd", K))
         of = mp.offset("F")
         if self.gain_bound_kind == "spectral":  # [[αI, F'], [F, I]] ⪰ 0
             rB, sB = _svec(p + m)
             pos = {int(r): t for t, r in enumerate(rB)}
-            rr = [pos[c + (p + a) * (p + m)] for c in range(p) for a in range(m)]
-            cc = [of + a + c * m for c in range(p) for a in range(m)]
-            rows_A.append(sp.csr_matrix((-math.sqrt(2.0) * np.ones(len(rr)), (rr, cc)), (len(rB), k)))
+            blk = np.zeros((len(rB), k))
+            for c in range(p):
+                for a in range(m):
+                    blk[pos[c + (p + a) * (p + m)], of + a + c * m] = -math.sqrt(2.0)
+            rows_A.append(blk)
             b.append(np.diag(np.r_[self.alpha * np.ones(p), np.ones(m)]).reshape(-1, order="F")[rB] * sB)
             cones.append(("psd", p + m))
         elif self.gain_bound_kind == "trace":  # ‖vec F‖ ≤ √α
-            rows_A.append(sp.csr_matrix((-np.ones(m * p), (1 + np.arange(m * p), of + np.arange(m * p))), (1 + m * p, k)))
+            blk = np.zeros((1 + m * p, k))
+            blk[1 + np.arange(m * p), of + np.arange(m * p)] = -1.0
+            rows_A.append(blk)
             b.append(np.r_[math.sqrt(self.alpha), np.zeros(m * p)])
             cones.append(("soc", 1 + m * p))
         c = np.zeros(k)
         c[og] = 1.0
-        return _solvers.ConicData(c, sp.vstack(rows_A).tocsc(), np.concatenate(b), cones)
+        return _solvers.ConicData(c, sp.csc_matrix(np.concatenate(rows_A)), np.concatenate(b), cones)
 
     def _cvxpy_statement(self):
         """The same SDP stated in cvxpy by the one builder on cvxpy expressions (``omega_hat`` with the
@@ -259,7 +267,7 @@ def strictly_feasible(plant: System, vals: dict, h_max, d, eps=0.0, decay=None) 
     F = vals["F"]
     for i in range(plant.n_vertices):
         Om = omega(plant.vertex(i), F, vals["P"], vals.get("Q"), vals["R"], vals["S"], h_max, vals["gamma2"], d,
-                   shift=decay, ops=NUMPY)
+                   shift=decay, ops=FAST)
         if not np.all(np.isfinite(Om)):
             return False
         w = np.linalg.eigvalsh(0.5 * (Om + Om.T))
