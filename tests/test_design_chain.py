@@ -1,6 +1,9 @@
 """The fixed-gain SDPs inside a design use :data:`jaxdelay.lmi._solvers.DESIGN_CHAIN`: SCS only where
 Clarabel returned no point (after an inaccurate status its point is kept whatever SCS says); ``analyze``
-keeps the full chain. Faults are injected as in test_robust_solvers.py (``cvxpy.Problem.solve``)."""
+keeps the full chain. Faults are injected as in test_robust_solvers.py: ``cvxpy.Problem.solve`` for the
+cvxpy statement (``inject`` sends the analyses there, as when Clarabel fails on the conic data), and
+``clarabel.DefaultSolver`` for Clarabel on the conic data (``inject_direct``)."""
+import clarabel
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -35,6 +38,35 @@ def inject(monkeypatch, fault, solvers):
 
     monkeypatch.setattr(cp.Problem, "solve", fake)
     monkeypatch.setattr(_solvers, "_solve_scs", lambda problem, **kw: problem.solve(solver="SCS", **kw))
+    from jaxdelay.lmi._conic import FixedGainData
+    monkeypatch.setattr(FixedGainData, "data", lambda self, F, coef: None)  # the cvxpy statement
+    return calls
+
+
+REAL_CLARABEL = clarabel.DefaultSolver
+
+
+def inject_direct(monkeypatch, status):
+    """Every Clarabel solve (on conic data, and cvxpy's) reports ``status`` with its real point; returns
+    the number of Clarabel solves."""
+    calls = []
+
+    class Solution:
+        def __init__(self, sol):
+            self._sol, self.status = sol, status
+
+        def __getattr__(self, name):
+            return getattr(self._sol, name)
+
+    class Fake:
+        def __init__(self, *a):
+            self.real = REAL_CLARABEL(*a)
+
+        def solve(self):
+            calls.append(1)
+            return Solution(self.real.solve())
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", Fake)
     return calls
 
 
@@ -89,3 +121,26 @@ def test_design_start_certificates_use_the_design_chain(monkeypatch):
     s = load_system("paper:3")
     c, _ = _design._cert_start(s, s, F3, False, H, None, "corollary1", SolveCount())
     assert c is not None and "SCS" not in calls and "CLARABEL" in calls
+
+
+def test_design_chain_on_conic_data_keeps_an_inaccurate_clarabel_point(monkeypatch):
+    """Clarabel on the conic data says AlmostSolved (optimal_inaccurate): the design chain restates the
+    SDP in cvxpy for Clarabel once more (a different statement can succeed) but runs no SCS, and the
+    first inaccurate point is kept and verified."""
+    calls = inject_direct(monkeypatch, "AlmostSolved")
+    scs = []
+    monkeypatch.setattr(_solvers, "_solve_scs", lambda problem, **kw: scs.append(1))
+    s, out = fixed_gain(_solvers.DESIGN_CHAIN)
+    assert [a.solver for a in out.attempts] == ["CLARABEL", "CLARABEL"] and len(calls) == 2 and not scs
+    assert out.status == cp.OPTIMAL_INACCURATE
+    assert out.cert is not None and verify(s, out.cert).certified
+
+
+def test_design_chain_on_conic_data_falls_back_to_scs_when_clarabel_fails(monkeypatch):
+    """Clarabel fails on the conic data and on the cvxpy statement: SCS (the design chain's
+    SCS_IF_NO_POINT) gets the cvxpy statement, and its point verifies."""
+    inject_direct(monkeypatch, "NumericalError")
+    s, out = fixed_gain(_solvers.DESIGN_CHAIN)
+    assert [a.solver for a in out.attempts] == ["CLARABEL", "CLARABEL", "SCS"]
+    assert out.attempts[0].status == out.attempts[1].status == "solver_error"
+    assert out.cert is not None and verify(s, out.cert).certified

@@ -293,6 +293,20 @@ def test_false_infeasible_is_not_a_proof_of_anything(monkeypatch, ex3):
     assert not r.certified and any("infeasible" in x.lower() for x in r.reasons)
 
 
+@pytest.mark.parametrize("fault", [direct_nan, direct_shrink_gamma, direct_error], ids=["nan", "gamma/4", "error"])
+def test_analysis_on_conic_data_never_certifies_a_lie(monkeypatch, ex3, fault):
+    """The fixed-gain SDP reaches Clarabel as conic data first: a NaN point, a point claiming a quarter of
+    the optimal γ², or a numerical error there never becomes a certificate below the honest optimum (the
+    lie fails the exact verifier; the error hands the SDP, in cvxpy, to the chain)."""
+    s, g = ex3
+    calls = inject_direct(monkeypatch, fault)
+    r = analyze(s, F3, H)
+    assert calls and r.attempts[0].solver == "CLARABEL"
+    assert certified_honestly(s, r, g) or (r.certificate is None and r.reasons)
+    if fault is direct_error:
+        assert r.attempts[0].status == "solver_error" and len(r.attempts) >= 2
+
+
 def test_cli_every_solver_raises_exit_1_no_file(monkeypatch, capsys, tmp_path):
     inject(monkeypatch, raise_error)
     out_file = tmp_path / "c.json"
