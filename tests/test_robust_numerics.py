@@ -107,11 +107,18 @@ def test_nearly_singular_P_is_flagged_marginal():
 
 
 def test_huge_h_max_without_delayed_term():
-    """A_h = 0: Corollary 1 holds for any h_max; at 10³ the S-row block is 10⁻⁶ of the rest."""
+    """A_h = 0: Corollary 1 holds for any h_max; at 10³ the S-row block is 10⁻⁶ of the rest. S is useless
+    here (A_h = 0), so the solver drives it onto its εI bound, which at P ~ 10⁶ it meets only to its
+    relative accuracy: Clarabel on the conic data returns S with smallest eigenvalue ~2e-10 (the cvxpy
+    statement's inaccurate point had 6e-8). The certificate is exact all the same, and when it is that
+    close to the boundary the report must say so."""
     s = make_system(A=[[-1.0, 0.3], [0.0, -2.0]], Ah=[[0.0, 0.0], [0.0, 0.0]], Bw=[[1.0], [0.5]], Bu=[[0.0], [0.0]],
                     Cz=[[1.0, 0.0]], Cy=[[1.0, 0.0]])
     r = analyze(s, np.zeros((1, 1)), 1e3)
-    assert r.certified and not r.verification.marginal
+    assert r.certified and verify(s, r.certificate).certified
+    m = min(r.verification.margins.values())
+    assert r.verification.marginal == (m < 1e-9)
+    assert not r.verification.marginal or any("only marginal" in n for n in r.verification.notes)
     # independent: the delay-free H∞ norm of C (sI − A)⁻¹ B on a dense grid
     w = np.concatenate([[0.0], np.logspace(-3, 3, 4000)])
     A, B, C = s.A[0], s.Bw[0], s.Cz[0]
