@@ -94,3 +94,31 @@ def test_dynamics_is_refused_for_a_static_controller():
     with pytest.raises(InputError) as e:
         design(load_system("paper:2"), 0.3, dynamics=True)
     assert e.value.field == "dynamics" and "dof" in str(e.value)
+
+
+def test_a_warm_start_certificate_of_this_problem_is_used_without_an_sdp(monkeypatch):
+    """A warm start that is a certificate of this very problem (gain, h_max, d, condition) and passes the
+    exact verifier is the starting certificate as it is (what a sweep column gets); a tampered one, or
+    one of another h_max, is solved for again."""
+    import dataclasses
+
+    import numpy as np
+
+    from jaxdelay.synthesis import _design
+    from jaxdelay.verification import verify
+
+    s = load_system("paper:2")
+    c = design(s, 0.5, max_iter=2, starts=1).certificate
+    assert c is not None and verify(s, c).certified
+    calls = []
+    real = _design._cert_start
+    monkeypatch.setattr(_design, "_cert_start", lambda *a, **k: (calls.append(a[4]), real(*a, **k))[1])
+    r = design(s, 0.5, warm_start=c, explore=False, max_iter=2)
+    assert r.certified and r.gamma <= c.gamma * (1 + 1e-9) and calls == []
+    bad = dataclasses.replace(c, P=-np.asarray(c.P))
+    assert not verify(s, bad).certified
+    r2 = design(s, 0.5, warm_start=bad, explore=False, max_iter=2)
+    assert calls and calls[0] == 0.5 and r2.certified
+    calls.clear()
+    design(s, 0.6, warm_start=c, explore=False, max_iter=2)
+    assert calls and calls[0] == 0.6

@@ -259,7 +259,8 @@ def test_bad_scheduler_address_is_exit_2(reference, tmp_path, monkeypatch):
 # -- synthesis sweeps (the plumbing, with a stand-in for design) ----------------------------
 
 def test_synthesis_columns_chain_warm_starts(tmp_path, monkeypatch):
-    """Each column calls design once, warm-started from the previous h_max's certificate; every
+    """Each column calls design once, warm-started from the previous h_max's controller, certified at this
+    column's h_max (the neighbour analysis, handed over so that the design does not solve it again); every
     γ ≥ γ* is certified (re-verified), γ below the feedthrough bound √2 is infeasible for every
     controller, the rest not_certified."""
     from jaxdelay.lmi.analysis import analyze
@@ -279,7 +280,8 @@ def test_synthesis_columns_chain_warm_starts(tmp_path, monkeypatch):
     spec = write_spec(tmp_path, gain="", grid_h="[0.2, 0.6, 1.0]", grid_g="[1.2, 1.9, 2.1, 3.0]")
     summary = run_sweep(load_spec(spec), tmp_path / "o", workers=1, progress=False)
     assert [c[0] for c in calls] == [0.2, 0.6, 1.0]
-    assert calls[0][1] is None and calls[1][1] is not None and calls[1][1].h_max == 0.2 and calls[2][1].h_max == 0.6
+    assert calls[0][1] is None and calls[1][1] is not None and calls[1][1].h_max == 0.6 and calls[2][1].h_max == 1.0
+    assert np.array_equal(calls[1][1].gain(), np.array(F2)) and np.array_equal(calls[2][1].gain(), np.array(F2))
     res = load_result(tmp_path / "o")
     assert (res.status[0, :, 0] == "infeasible").all()            # 1.2 < √2: no controller at all
     assert (res.status[0, :, 1] == "not_certified").all()         # 1.9: open (LMI gap)

@@ -109,11 +109,14 @@ def _design_here(system, controller, h_max, d, warm_start, kw: dict, start):
 
     if start is not None and kw.get("method", "default") == "default":
         # descend from the neighbour's certified controller only: the random start search is
-        # what a warm start along h_max makes redundant, and it dominates the design time
-        r = design(system, float(h_max), d, controller=controller, warm_start=warm_start, **{**kw, "explore": False})
+        # what a warm start along h_max makes redundant, and it dominates the design time. Its
+        # certificate at this h_max (``start``) is the warm start, so the design does not solve
+        # that SDP again
+        r = design(system, float(h_max), d, controller=controller, warm_start=start, **{**kw, "explore": False})
         if getattr(r, "certified", False):
             return r
-    return design(system, float(h_max), d, controller=controller, warm_start=warm_start, **kw)
+    return design(system, float(h_max), d, controller=controller, warm_start=start if start is not None else warm_start,
+                  **kw)
 
 
 def _design_row(system, r, start, warm_start, gammas, solves_extra: int, t0) -> dict:

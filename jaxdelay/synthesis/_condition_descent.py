@@ -211,12 +211,14 @@ def _warm_candidates(system, plant, warm_start, dof, nc, h_max, d, cond, solves:
     """The warm start's gain certified under ``cond`` by a fixed-gain SDP and, when the warm start is a
     certificate of another condition at this h_max, its embedding (:func:`embedded_start`): a list of
     (certificate, origin); every SDP is added to ``solves``."""
-    from ._design import _warm_gain
+    from ._design import _warm_certificate, _warm_gain
 
     wF = _warm_gain(warm_start, dof, nc)
     if wF is None:
         return []
-    c = _certify(system, plant, wF, dof, h_max, d, cond, solves)
+    c = _warm_certificate(system, warm_start, wF, h_max, d, cond.name, cond.d_min)
+    if c is None:
+        c = _certify(system, plant, wF, dof, h_max, d, cond, solves)
     cands = [] if c is None else [(c, "warm start")]
     wc = getattr(warm_start, "certificate", warm_start)
     if wc.h_max == h_max and (wc.condition != cond.name or getattr(wc, "d_min", None) != cond.d_min):

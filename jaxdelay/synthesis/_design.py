@@ -98,6 +98,19 @@ def _warm_T(warm_start, warm_F, plant):
     return balancing_transform(P) if P.shape == (plant.n, plant.n) else None
 
 
+def _warm_certificate(system, warm_start, warm_F, h_max, d, cond: str, d_min=None):
+    """The warm start itself when it certifies this very problem, no SDP needed: a certificate of the gain
+    ``warm_F`` at this h_max, d and d_min under the condition named ``cond`` that the exact verifier
+    accepts (a sweep hands each column its neighbour's controller already analysed at the column's
+    h_max). None otherwise."""
+    cert = getattr(warm_start, "certificate", warm_start)
+    if not isinstance(cert, Certificate) or cert.condition != cond or cert.h_max != h_max or cert.d != d \
+            or cert.d_min != d_min or not np.array_equal(cert.gain(), warm_F):
+        return None
+    from ..verification import verify
+    return cert if verify(system, cert).certified else None
+
+
 def _cert_start(system, plant, F, dof, h_max, d, cond, count: SolveCount, T=None):
     """(certificate or None, reasons) of a fixed-gain SDP for ``F`` (first in the coordinates x = T x̃
     when ``T`` is given); its solves are added to ``count``."""
@@ -301,7 +314,9 @@ def _starting_certificates(system, plant, dof, h_max, d, cond, gamma, opts: Desi
     if start_cert is not None:
         candidates.append((start_cert, "sof embedding"))
     if warm_F is not None:
-        c, _ = _cert_start(system, plant, warm_F, dof, h_max, d, cond, count)
+        c = _warm_certificate(system, opts.warm_start, warm_F, h_max, d, cond)
+        if c is None:
+            c, _ = _cert_start(system, plant, warm_F, dof, h_max, d, cond, count)
         T = None if c is not None else _warm_T(opts.warm_start, warm_F, plant)
         if T is not None:  # the user's coordinates failed: those the warm start's P balances
             c, _ = _cert_start(system, plant, warm_F, dof, h_max, d, cond, count, T=T)

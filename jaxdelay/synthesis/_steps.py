@@ -13,6 +13,7 @@ and ``remainder_factors`` gives (B_u'Π', ΔF Ψ) for the convex overbound (a te
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -87,18 +88,18 @@ class _AffineMap:
         self.names = ("P", "R", "S", "Q") if rate_bound else ("P", "R", "S")
         self.nb = len(self.E)
         self.size = len(self.names) * self.nb + 1 + m * p
+        self.points = self._unit_points()
 
-    def offset(self, name):
-        return {"gamma2": len(self.names) * self.nb, "F": len(self.names) * self.nb + 1}.get(name) \
-            if name in ("gamma2", "F") else self.names.index(name) * self.nb
+    @classmethod
+    @functools.lru_cache(maxsize=64)
+    def of(cls, n, m, p, rate_bound) -> "_AffineMap":
+        """The map of these dimensions (built once: the descent makes a step per iteration)."""
+        return cls(n, m, p, rate_bound)
 
-    def columns(self, v, F0, P0, S0, h_inv2, one_minus_d, decay, tau):
-        """(G, g): G of shape (K², size), g of shape (K²,), K the order of the step matrix. One stacked
-        evaluation of :func:`step_matrix`: the zero point first, then every coordinate's unit point."""
+    def _unit_points(self):
+        """The stacked points of :meth:`columns`: the zero point, then one unit point per coordinate
+        (LK name → stack, F stack, γ² stack)."""
         n, m, p, nb, nl = self.n, self.m, self.p, self.nb, len(self.names)
-        F0, P0, S0 = (np.asarray(M, float) for M in (F0, P0, S0))
-        omd = one_minus_d if self.rate_bound else None
-        C0 = _gain_part(v, F0, P0, S0, decay, FAST)
         k = 1 + self.size
         lk = {name: np.zeros((k, n, n)) for name in self.names}
         for t, name in enumerate(self.names):
@@ -108,8 +109,20 @@ class _AffineMap:
         EF = np.zeros((k, m, p))
         for j in range(m * p):
             EF[2 + nl * nb + j, j % m, j // m] = 1.0  # column-major vec(F)
-        M = np.asarray(step_matrix(v, F0, P0, S0, tuple(_stack(lk[c]) if c in lk else None for c in "PQRS"), _stack(EF),
-                                   h_inv2, _stack(g2), omd, decay, tau, STACKED, C0))
+        return tuple(_stack(lk[c]) if c in lk else None for c in "PQRS"), _stack(EF), _stack(g2)
+
+    def offset(self, name):
+        return {"gamma2": len(self.names) * self.nb, "F": len(self.names) * self.nb + 1}.get(name) \
+            if name in ("gamma2", "F") else self.names.index(name) * self.nb
+
+    def columns(self, v, F0, P0, S0, h_inv2, one_minus_d, decay, tau):
+        """(G, g): G of shape (K², size), g of shape (K²,), K the order of the step matrix. One stacked
+        evaluation of :func:`step_matrix`: the zero point first, then every coordinate's unit point."""
+        F0, P0, S0 = (np.asarray(M, float) for M in (F0, P0, S0))
+        omd = one_minus_d if self.rate_bound else None
+        C0 = _gain_part(v, F0, P0, S0, decay, FAST)
+        lk, EF, g2 = self.points
+        M = np.asarray(step_matrix(v, F0, P0, S0, lk, EF, h_inv2, g2, omd, decay, tau, STACKED, C0))
         base = M[0]
         D = M[1:] - base
         return D.transpose(0, 2, 1).reshape(D.shape[0], -1).T, base.T.reshape(-1)
@@ -145,7 +158,7 @@ class LinearizedStep:
     def __init__(self, plant: System, rate_bound: bool, gain_bound_kind: str | None = None, eps: float = EPS):
         self.dims = (plant.n, plant.m, plant.p, plant.q, plant.r, plant.n_vertices)
         self.rate_bound, self.gain_bound_kind, self.eps = rate_bound, gain_bound_kind, eps
-        self.map = _AffineMap(plant.n, plant.m, plant.p, rate_bound)
+        self.map = _AffineMap.of(plant.n, plant.m, plant.p, rate_bound)
         self.point = None
 
     def set(self, plant, F0, P0, S0, h_max, d, tau, gamma2_cap=1e12, alpha=None, decay=None):
