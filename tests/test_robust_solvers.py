@@ -303,6 +303,8 @@ def test_analysis_on_conic_data_never_certifies_a_lie(monkeypatch, ex3, fault):
     r = analyze(s, F3, H)
     assert calls and r.attempts[0].solver == "CLARABEL"
     assert certified_honestly(s, r, g) or (r.certificate is None and r.reasons)
+    if fault is direct_nan and not r.certified:
+        assert any("NaN" in x for x in r.reasons), r.reasons
     if fault is direct_error:
         assert r.attempts[0].status == "solver_error" and len(r.attempts) >= 2
 

@@ -612,3 +612,26 @@ def test_monotone_offers_are_analysed_under_the_spec_condition(tmp_path, monkeyp
     run_sweep(load_spec(spec), tmp_path / "o", workers=1, progress=False, plot=False)
     assert seen, "no upward offer was analysed"
     assert set(seen) == {"wirtinger"}, seen
+
+
+@pytest.mark.parametrize("system", ["paper:2", "paper:1"])
+def test_design_warm_up_compiles_what_the_first_column_runs(tmp_path, system):
+    """warm_design_programs (the CLI runs it beside its start-up imports) leaves nothing for the first
+    column to compile: after it, the start search and both norms of the designed loop add no entry to the
+    batched functions' compiled caches (with the library's default, no export cache)."""
+    from jaxdelay.batched._hinf_range import _range_batched
+    from jaxdelay.batched._margin import _margin_batched
+    from jaxdelay.batched._screen import _frozen_loops, _tail
+    from jaxdelay.sweep._screen import frozen_norm, warm_design_programs
+    from jaxdelay.synthesis._start import search_start
+
+    spec = load_spec(write_spec(tmp_path, gain="", system=f"\"{system}\"", grid_h="[0.2, 0.6]", grid_g="[1.2, 3.0]"))
+    fns = (_range_batched, _margin_batched, _frozen_loops, _tail)
+    warm_design_programs(spec)
+    sizes = [f._cache_size() for f in fns]
+    plant = spec.system
+    best = search_start(plant, 0.6)
+    F = best[0][1] if best else np.zeros((plant.m, plant.p))
+    frozen_norm(plant, F, 0.6)                                                   # the design's _poor
+    frozen_norm(plant, F, 0.6, n_samples=spec.screen.get("n_samples", 8))        # the sweep's gamma_hinf
+    assert [f._cache_size() for f in fns] == sizes

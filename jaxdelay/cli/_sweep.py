@@ -73,10 +73,19 @@ def _early_workers(workers, scheduler, spec):
 def _start_up(spec, plot: bool) -> None:
     """Import what this process will run before the sweep's clock starts: the SDP layer (cvxpy,
     ~1 s, most of it scipy.stats pulled in by cvxpy.atoms) or the synthesis, and matplotlib when
-    the heatmaps are drawn (~0.4 s), and the MLIR dialect JAX's first lowering loads. The same imports as inside the run, only earlier, so that the
-    sweep's "this run" time is the sweep's work (the process's total time is unchanged)."""
+    the heatmaps are drawn (~0.4 s), and the MLIR dialect JAX's first lowering loads. The same imports
+    as inside the run, only earlier, so that the sweep's "this run" time is the sweep's work. Beside
+    them, in a thread, a design sweep's first JAX programs are loaded (:func:`warm_design_programs`):
+    their executables load without the GIL, so that part overlaps the imports and the process's total
+    time falls too."""
     import importlib
+    import threading
 
+    from ..sweep._screen import warm_design_programs
+
+    # the JAX programs of a design sweep's first column, loaded beside the imports (see warm_design_programs)
+    warm = threading.Thread(target=_quietly, args=(warm_design_programs, spec), name="jaxdelay-warm", daemon=True)
+    warm.start()
     names = ["jaxdelay.lmi.analysis" if spec.fixed_gain else "jaxdelay.synthesis",
              "jaxlib.mlir.dialects.mhlo"]   # loaded lazily by JAX's first lowering (~0.17 s)
     if plot:
@@ -88,3 +97,13 @@ def _start_up(spec, plot: bool) -> None:
             importlib.import_module(name)
         except Exception:  # noqa: BLE001 - the run imports it again and reports any real error
             pass
+    warm.join()  # the run's own JAX calls never run beside it
+
+
+def _quietly(fn, *args) -> None:
+    """``fn(*args)``, any failure ignored: a warm-up is an optimisation only (the run does the same work
+    and reports its errors)."""
+    try:
+        fn(*args)
+    except Exception:  # noqa: BLE001
+        pass

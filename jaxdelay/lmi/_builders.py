@@ -133,9 +133,9 @@ class AnalysisProblem:
             self._point = self._read(F)
             return status, attempts
         status, attempts, pt = _solvers.solve_data(data, chain, lambda: (self._loaded(F, h_max, d), lambda: self._read(F)))
-        if isinstance(pt, np.ndarray):
-            mats, g2 = self.conic.unpack(pt) if np.all(np.isfinite(pt)) else ({}, None)
-            pt = LKPoint({k: mats.get(k) for k in ("P", "Q", "R", "S")} | mats, g2, F) if mats else None
+        if isinstance(pt, np.ndarray):  # NaN entries stay: the certification says the solver returned NaN
+            mats, g2 = self.conic.unpack(pt)
+            pt = LKPoint({k: mats.get(k) for k in ("P", "Q", "R", "S")} | mats, g2, F)
         self._point = pt if pt is not None else LKPoint({k: None for k in ("P", "Q", "R", "S")}, None, F)
         return status, attempts
 

@@ -103,7 +103,7 @@ class FixedGainData:
     in :func:`sym_basis`, others in :func:`full_basis`), then γ².
 
     Each call evaluates the builder once per vertex on the stack of unit points, and checks the
-    result against one plain NumPy evaluation at a random point: a builder that does not broadcast
+    result against one unstacked evaluation (2-D matrices) at a random point: a builder that does not broadcast
     over stacks (it raises, or gives wrong data) makes :meth:`data` return None, then and for every
     later call, and the caller uses cvxpy.
     """
@@ -149,10 +149,10 @@ class FixedGainData:
         except (ValueError, IndexError, TypeError):  # a builder that does not broadcast over stacks
             self.stackable = False
             return None
-        # the check: G x + g at a random x against the builder's own NumPy value there
+        # the check: G x + g at a random x against the builder's own unstacked value there
         x = self._probe
         mats, g2 = self.unpack(x)
-        ref = [M for _, M in cond.positive(mats, STACKED)]   # 2-D: the plain evaluation
+        ref = [M for _, M in cond.positive(mats, STACKED)]   # 2-D blocks: an unstacked evaluation
         for i in range(self.plant.n_vertices):
             ref += [M for _, M in cond.negative(self.plant.vertex(i), F, mats, coef, g2, ops=STACKED)]
         if len(ref) != len(blocks):

@@ -108,6 +108,26 @@ def frozen_norm(plant: System, F, h_max: float, *, n_delays: int = NORM_DELAYS, 
     return r["lower_bound"]
 
 
+def warm_design_programs(spec) -> None:
+    """The batched JAX programs the first column of a design sweep runs, loaded (or compiled) now: the
+    start search's screens (:func:`jaxdelay.batched._gain_search.warm`) and the designed loop's norm
+    (:func:`frozen_norm` with the design's grid and with the spec's), on zero gains of the plant's
+    shapes. On Example 2 that is ~0.6 s of loading executables from the persistent compilation cache,
+    which releases the GIL: the CLI runs this in a thread beside its start-up imports
+    (``jaxdelay.cli._sweep``). Nothing for a fixed-gain sweep (its screen runs first anyway)."""
+    if spec.fixed_gain:
+        return
+    from .._system import augment
+    from ..batched._gain_search import warm  # not the synthesis: its import (cvxpy) is what this overlaps
+
+    plant = augment(spec.system, spec.nc) if spec.controller == "dof" else spec.system
+    h = float(max(spec.h_max))
+    warm(plant, h)
+    F = np.zeros((plant.m, plant.p))
+    frozen_norm(plant, F, h)
+    frozen_norm(plant, F, h, n_samples=spec.screen.get("n_samples", DEFAULT_SAMPLES))
+
+
 def feedthrough_bound(system: System) -> tuple[float, str]:
     """min over D_c of max_i σ_max(D_zw,i + D_u,i D_c D_yw,i): no controller reaches γ at or below it.
 

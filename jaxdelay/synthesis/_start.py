@@ -10,29 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._system import System
-
-BATCH = 1024  # gains per stability screen (one compiled shape for every call)
-HINF_BATCH = 64  # gains per H∞ screen
-
-
-def _stable(plant: System, F, h_max):
-    """h_max − the smallest delay margin over the vertices, per gain: < 0 exactly where every
-    vertex loop is stable at every constant delay in [0, h_max] (inf for non-finite gains)."""
-    from ..batched import screen
-
-    r = screen(plant, F, h_max, n_samples=0, n_edge=0, hinf=False)
-    a = h_max - np.array(r.margin, dtype=float).min(axis=-1)
-    return np.where(np.isfinite(a) | (a == -np.inf), a, np.inf)
-
-
-def _score(plant: System, F, h_max):
-    from ..batched import screen
-
-    r = screen(plant, F, h_max, n_delays=4, n_samples=0, n_edge=0, hinf=True)
-    g = np.array(r.gamma_lower, dtype=float)
-    g[~np.array(r.stable, dtype=bool)] = np.inf
-    g[~np.isfinite(g)] = np.inf
-    return g
+from ..batched._gain_search import BATCH, HINF_BATCH, score as _score, stability_gap as _stable
 
 
 def random_gains(m, p, k, rng, scale_lo=-2.0, scale_hi=4.5):
@@ -110,3 +88,4 @@ def _best_spread(Fs, g, keep: int):
         if all(np.linalg.norm(Fs[i] - f) > 1e-3 * (1 + np.linalg.norm(f)) for _, f in out):
             out.append((float(g[i]), Fs[i]))
     return out
+
