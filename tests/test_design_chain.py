@@ -124,32 +124,23 @@ def test_design_start_certificates_use_the_design_chain(monkeypatch):
 
 
 def test_design_chain_on_conic_data_keeps_an_inaccurate_clarabel_point(monkeypatch):
-    """Clarabel on the conic data says AlmostSolved (optimal_inaccurate): the design chain runs nothing
-    after it (no second Clarabel on the cvxpy statement, no SCS) and its point is kept and verified."""
+    """Clarabel on the conic data says AlmostSolved (optimal_inaccurate): the design chain restates the
+    SDP in cvxpy for Clarabel once more (a different statement can succeed) but runs no SCS, and the
+    first inaccurate point is kept and verified."""
     calls = inject_direct(monkeypatch, "AlmostSolved")
     scs = []
     monkeypatch.setattr(_solvers, "_solve_scs", lambda problem, **kw: scs.append(1))
     s, out = fixed_gain(_solvers.DESIGN_CHAIN)
-    assert [a.solver for a in out.attempts] == ["CLARABEL"] and len(calls) == 1 and not scs
+    assert [a.solver for a in out.attempts] == ["CLARABEL", "CLARABEL"] and len(calls) == 2 and not scs
     assert out.status == cp.OPTIMAL_INACCURATE
     assert out.cert is not None and verify(s, out.cert).certified
 
 
 def test_design_chain_on_conic_data_falls_back_to_scs_when_clarabel_fails(monkeypatch):
-    """Clarabel fails on the conic data: SCS (the design chain's SCS_IF_NO_POINT) gets the SDP stated in
-    cvxpy, without a second Clarabel attempt on it, and its point verifies."""
-    calls = inject_direct(monkeypatch, "NumericalError")
+    """Clarabel fails on the conic data and on the cvxpy statement: SCS (the design chain's
+    SCS_IF_NO_POINT) gets the cvxpy statement, and its point verifies."""
+    inject_direct(monkeypatch, "NumericalError")
     s, out = fixed_gain(_solvers.DESIGN_CHAIN)
-    assert [a.solver for a in out.attempts] == ["CLARABEL", "SCS"] and len(calls) == 1
-    assert out.attempts[0].status == "solver_error"
+    assert [a.solver for a in out.attempts] == ["CLARABEL", "CLARABEL", "SCS"]
+    assert out.attempts[0].status == out.attempts[1].status == "solver_error"
     assert out.cert is not None and verify(s, out.cert).certified
-
-
-def test_full_chain_on_conic_data_still_tries_scs_after_an_inaccurate_point(monkeypatch):
-    """``analyze``'s default chain: SCS after Clarabel's inaccurate status on the conic data (as on the
-    cvxpy statement), and Clarabel is not run twice."""
-    calls = inject_direct(monkeypatch, "AlmostSolved")
-    s = load_system("paper:3")
-    r = analyze(s, F3, H, refine=False)
-    assert r.attempts[0].solver == "CLARABEL" and r.attempts[0].status == cp.OPTIMAL_INACCURATE
-    assert [a.solver for a in r.attempts[:2]] == ["CLARABEL", "SCS"]

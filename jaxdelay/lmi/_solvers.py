@@ -159,18 +159,14 @@ def _clarabel_cones(cones):
     return [make[kind](k) for kind, k in cones]
 
 
-def solve_data(data: ConicData, chain: list[str] | None, fallback, retry_first: bool = True
-               ) -> tuple[str, list[Attempt], np.ndarray | None]:
+def solve_data(data: ConicData, chain: list[str] | None, fallback) -> tuple[str, list[Attempt], np.ndarray | None]:
     """Solve conic data: Clarabel directly (no modelling layer: nothing to canonicalise) when it is first
-    in ``chain``; when that is not clean, the chain on ``fallback()`` = (a cvxpy statement of the same
-    SDP, a function returning its point) (see :func:`solve`). With ``retry_first`` that is the whole
-    chain, Clarabel included (a different statement can succeed where the data failed: the descent's
-    steps on own:4); without, the chain after its first solver, and an :data:`SCS_IF_NO_POINT` entry
-    is dropped once Clarabel returned an inaccurate point (the fixed-gain analyses: on own:1 the cvxpy
-    statement's Clarabel failed in all 18 cases where the data's had). Returns (status, attempts,
-    point): x (the data's variables) from Clarabel, ``read()``'s value from the fallback, None when no
-    point came back. A clean Clarabel status ends it; an inaccurate one is kept as the candidate if
-    the chain finds nothing clean."""
+    in ``chain``; when that is not clean, the whole chain (Clarabel included: a different statement can
+    succeed where the data failed) on ``fallback()`` = (a cvxpy statement of the same SDP, a function
+    returning its point) (see :func:`solve`). Returns (status, attempts, point): x (the data's
+    variables) from Clarabel, ``read()``'s value from the fallback, None when no point came back. A
+    clean Clarabel status ends it; an inaccurate one is kept as the candidate if the chain finds nothing
+    clean."""
     import clarabel
     from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
 
@@ -199,12 +195,9 @@ def solve_data(data: ConicData, chain: list[str] | None, fallback, retry_first: 
             return status, attempts, x
         if present:
             candidate = (status, x)
-    rest = list(chain) if (retry_first or not attempts) else list(chain[1:])
-    if not retry_first and candidate is not None:
-        rest = [name for name in rest if name != SCS_IF_NO_POINT]
-    if rest:
+    if chain:
         problem, read = fallback()
-        status, more = solve(problem, rest)
+        status, more = solve(problem, chain)
         attempts += more
         if status in SOLUTION_PRESENT or status in INFEASIBLE or candidate is None:
             present = status in SOLUTION_PRESENT + INACCURATE
