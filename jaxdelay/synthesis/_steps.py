@@ -26,7 +26,6 @@ from ..lmi._cache import cached
 from ..lmi._conic import STACKED, Stack, stack as _stack, svec as _svec, sym_basis as _sym_basis
 from ..lmi.analysis import CVX_OPS, EPS
 from ..lmi.conditions import NUMPY, block_sizes, omega, omega_hat
-from ..lmi.conditions._ops import Ops
 
 
 def _zero(r, c):
