@@ -123,7 +123,9 @@ class FixedGainData:
         g2 = np.zeros((pts, 1, 1))
         g2[-1] = 1.0
         self.g2 = stack(g2)
-        self._probe = np.random.default_rng(0).standard_normal(self.size)
+        self._probe = np.random.default_rng(0).standard_normal(self.size)   # the check's point
+        self._probe_mats, self._probe_g2 = self.unpack(self._probe)
+        self._positive = None   # the positive blocks' rows (built on first use)
         self.stackable = True   # False once a stacked evaluation failed or disagreed: cvxpy from then on
 
     def unpack(self, x):
@@ -133,43 +135,24 @@ class FixedGainData:
 
     def data(self, F, coef):
         """The SDP at gain F and the condition's coefficients ``coef`` (floats), or None when a
-        builder's stacked evaluation does not match its plain one (or F or a coefficient is not finite)."""
+        builder's stacked evaluation does not match its unstacked one (or F or a coefficient is not
+        finite). The positive blocks do not depend on F or ``coef``: their rows are built once."""
         from ._solvers import ConicData
-        cond, eps = self.condition, self.eps
+        cond, nv = self.condition, self.plant.n_vertices
         F = np.asarray(F, float)
         if not (np.all(np.isfinite(F)) and all(np.isfinite(float(c)) for c in coef.values())):
             return None  # the cvxpy statement reports what the solvers make of it
         if not self.stackable:
             return None
-        try:
-            blocks = [(1.0, M) for _, M in cond.positive(self.lk, STACKED)]
-            for i in range(self.plant.n_vertices):
-                v = self.plant.vertex(i)
-                blocks += [(-1.0, M) for _, M in cond.negative(v, F, self.lk, coef, self.g2, ops=STACKED)]
-        except (ValueError, IndexError, TypeError):  # a builder that does not broadcast over stacks
-            self.stackable = False
-            return None
-        # the check: G x + g at a random x against the builder's own unstacked value there
-        x = self._probe
-        mats, g2 = self.unpack(x)
-        ref = [M for _, M in cond.positive(mats, STACKED)]   # 2-D blocks: an unstacked evaluation
-        for i in range(self.plant.n_vertices):
-            ref += [M for _, M in cond.negative(self.plant.vertex(i), F, mats, coef, g2, ops=STACKED)]
-        if len(ref) != len(blocks):
-            self.stackable = False
+        if self._positive is None:
+            self._positive = self._rows(lambda lk, g2, ops: [(1.0, M) for _, M in cond.positive(lk, ops)])
+        negative = None if self._positive is None else self._rows(
+            lambda lk, g2, ops: [(-1.0, M) for i in range(nv) for _, M in cond.negative(self.plant.vertex(i), F, lk, coef,
+                                                                                         g2, ops=ops)])
+        if negative is None:
             return None
         rows_A, b, cones = [], [], []
-        for (sign, M), R in zip(blocks, ref):
-            M = np.asarray(M)
-            R = np.asarray(R, float)
-            if M.ndim != 3 or M.shape[0] != 1 + self.size or M.shape[1:] != R.shape:
-                self.stackable = False
-                return None
-            lin = M[0] + np.tensordot(x, M[1:] - M[0], 1)
-            if not np.allclose(lin, R, rtol=1e-9, atol=1e-9 * (1.0 + np.abs(R).max())):
-                self.stackable = False
-                return None
-            A, bb, k = psd_rows(M, sign, eps)
+        for A, bb, k in self._positive + negative:
             rows_A.append(A)
             b.append(bb)
             cones.append(("psd", k))
@@ -181,3 +164,32 @@ class FixedGainData:
         c = np.zeros(self.size)
         c[-1] = 1.0
         return ConicData(c, sp.csc_matrix(np.concatenate(rows_A)), np.concatenate(b), cones)
+
+    def _rows(self, blocks):
+        """[(A, b, order)] of ``blocks(lk, γ², ops)`` = [(sign, matrix)] on the stack of unit points, each
+        checked against the unstacked evaluation at the random point ``_probe``; None (and
+        :attr:`stackable` False from then on) when the builder raises on stacks or the two disagree."""
+        try:
+            stacked = blocks(self.lk, self.g2, STACKED)
+        except (ValueError, IndexError, TypeError):  # a builder that does not broadcast over stacks
+            stacked = None
+        ref = None if stacked is None else blocks(self._probe_mats, self._probe_g2, STACKED)  # 2-D: unstacked
+        if stacked is None or len(stacked) != len(ref):
+            self.stackable = False
+            return None
+        out = []
+        for (sign, M), (_, R) in zip(stacked, ref):
+            M, R = np.asarray(M), np.asarray(R, float)
+            if not self._agrees(M, R):
+                self.stackable = False
+                return None
+            out.append(psd_rows(M, sign, self.eps))
+        return out
+
+    def _agrees(self, M, R) -> bool:
+        """Whether the stack M (zero point, then unit points) is affine data that gives the unstacked
+        value R at the probe: G x + g = builder(x), to 1e-9 relative."""
+        if M.ndim != 3 or M.shape[0] != 1 + self.size or M.shape[1:] != R.shape:
+            return False
+        lin = M[0] + np.tensordot(self._probe, M[1:] - M[0], 1)
+        return bool(np.allclose(lin, R, rtol=1e-9, atol=1e-9 * (1.0 + np.abs(R).max())))

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._system import System
-from ..batched._gain_search import BATCH, HINF_BATCH, score as _score, stability_gap as _stable
+from ..batched._gain_search import BATCH, HINF_BATCH, score, stability_gap
 
 
 def random_gains(m, p, k, rng, scale_lo=-2.0, scale_hi=4.5):
@@ -33,14 +33,14 @@ def search_start(plant: System, h_max: float, *, keep: int = 4, seed: int = 0, a
     """
     rng = np.random.default_rng(seed)
     F = _draw(plant.m, plant.p, rng, around)
-    stable = np.flatnonzero(_stable(plant, F, h_max) < 0)
+    stable = np.flatnonzero(stability_gap(plant, F, h_max) < 0)
     if len(stable) == 0:
         return []
     pick = stable if len(stable) <= HINF_BATCH else rng.choice(stable, HINF_BATCH, replace=False)
     if around is not None and 0 in stable and 0 not in pick:
         pick[0] = 0
     Fs = F[pick]
-    g = _score(plant, _pad(Fs, HINF_BATCH), h_max)[: len(Fs)]
+    g = score(plant, _pad(Fs, HINF_BATCH), h_max)[: len(Fs)]
     Fs, g = _resample(plant, h_max, Fs, g, rng, refine)
     return _best_spread(Fs, g, keep)
 
@@ -65,7 +65,7 @@ def _resample(plant: System, h_max, Fs, g, rng, rounds: int):
             break
         spread = 0.3 / (r + 1)
         new = elite[rng.integers(0, len(elite), HINF_BATCH)] * (1 + spread * rng.standard_normal((HINF_BATCH, m, p)))
-        gn = _score(plant, new, h_max)
+        gn = score(plant, new, h_max)
         Fs, g = np.concatenate([Fs, new]), np.concatenate([g, gn])
     return Fs, g
 

@@ -23,7 +23,7 @@ import scipy.sparse as sp
 from .._system import System
 from ..lmi import _solvers
 from ..lmi._cache import cached
-from ..lmi._conic import STACKED, Stack, stack as _stack, svec as _svec, sym_basis as _sym_basis
+from ..lmi._conic import STACKED, Stack, full_basis, stack as _stack, svec as _svec, sym_basis as _sym_basis
 from ..lmi.analysis import CVX_OPS, EPS
 from ..lmi.conditions import NUMPY, block_sizes, omega, omega_hat
 
@@ -106,8 +106,7 @@ class _AffineMap:
         g2 = np.zeros((k, 1, 1))
         g2[1 + nl * nb] = 1.0
         EF = np.zeros((k, m, p))
-        for j in range(m * p):
-            EF[2 + nl * nb + j, j % m, j // m] = 1.0  # column-major vec(F)
+        EF[2 + nl * nb:] = full_basis(m, p)  # column-major vec(F)
         return tuple(_stack(lk[c]) if c in lk else None for c in "PQRS"), _stack(EF), _stack(g2)
 
     def offset(self, name):
