@@ -59,8 +59,7 @@ def run(system, structure, h_max, d, max_iter, warm_start=None):
 def main(argv=None):
     from jaxdelay._xla import configure_program
 
-    configure_program()  # the program's thread pool (PJRT_NPROC) and XLA flags: without them jaxlib's CPU pool
-    # can deadlock on a 2-core machine (docs/limitations.md); must run before JAX loads
+    configure_program()  # the program's XLA flags (jaxdelay/_xla.py); must run before JAX loads
     import jax
 
     jax.config.update("jax_enable_x64", True)

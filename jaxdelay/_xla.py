@@ -1,53 +1,32 @@
 """XLA settings for the jaxdelay program (the CLI and its worker processes), not for the library.
 
-Two settings, each added only when the user has not set it (``JAXDELAY_XLA_MULTITHREAD=1`` skips
-both):
-
+One setting, added only when the user has not set it (``JAXDELAY_XLA_MULTITHREAD=1`` skips it):
 ``--xla_cpu_multi_thread_eigen=false`` (in ``XLA_FLAGS``) runs XLA's CPU operations without its
 intra-op Eigen parallelism. The batches here are many tiny matrices, where the pool's hand-offs
 cost more than they win: :func:`jaxdelay.delay_margin` on 4096 loops ran 9× faster without it
 (n = 2: 0.68 s → 0.075 s; n = 4: 18.3 s → 2.0 s, a loaded 2-core machine).
 
-``PJRT_NPROC`` sizes the CPU client's thread pool (``tf_XLAEigen``; default: one thread per core)
-to at least :data:`POOL_THREADS`. This is the mitigation of a deadlock in jaxlib 0.10.2: a batched
-LAPACK kernel (LU, eig, QR, …, ``jax::ParallelBatchMap``) running on a pool thread splits its batch
-into tasks on the same pool and blocks until they finish. When as many such kernels run at once as
-the pool has threads (independent LAPACK calls of one computation run concurrently), every thread
-waits for tasks no thread is free to run (all threads in ``futex_do_wait``). On a 2-core machine it
-took two: seen in ``delay_margin`` (its two LU factorisations, now serialised by an optimisation
-barrier, ``batched/_margin.py``) and in the objective of :func:`jaxdelay.norm_design` (a complex LU
-beside a real eig). A reproducer, plant 370 of the soundness campaign
-(``python tools/soundness_campaign.py``'s chunk 14; a dynamics-started DOF design), hung within
-10 minutes with the default pool twice, and finished in 425 s with ``PJRT_NPROC=16``. A larger
-pool does not remove the race, it makes it need that many concurrent LAPACK calls. It is not free:
-the pool's idle threads spin, and on 2 cores ``tests/test_batched_hinf_range.py`` with
-``test_batched_margin.py`` took 35 s with 2 threads, 40 s with 4 and 148 s with 16 (the whole test
-suite 13.4 min with 16). Hence 4, twice the default on a 2-core machine; with 4 the reproducer has
-not been run to the end, so this is a mitigation, not a proven fix. The same re-entrancy wedge is reported for XLA CPU's FFT thunks
-(PyAutoLabs/PyAutoFit#1530).
-
-The library leaves XLA alone (a user's process is theirs); users who call the batched functions
-from their own code can set both before importing JAX (README, "Known issue").
+The CPU client's thread pool (``PJRT_NPROC``) is left at jaxlib's default. Earlier versions raised
+it to 4 threads against a deadlock of jaxlib 0.10's batched LAPACK kernels, which wait on the pool
+they run on; the library now never hands a kernel a batch that it would split over the pool
+(:mod:`jaxdelay.batched.lapack`, where the cause is described), so no setting is needed, in the
+program or in a user's process.
 """
 from __future__ import annotations
 
 import os
 
 FLAG = "--xla_cpu_multi_thread_eigen=false"
-POOL_THREADS = 4
 
 
 def configure_program() -> bool:
-    """Add :data:`FLAG` to ``XLA_FLAGS`` and set ``PJRT_NPROC`` (inherited by worker processes).
+    """Add :data:`FLAG` to ``XLA_FLAGS`` (inherited by worker processes).
 
     Must run before JAX is imported; returns whether anything was changed.
     """
     if os.environ.get("JAXDELAY_XLA_MULTITHREAD") == "1":
         return False
     changed = False
-    if "PJRT_NPROC" not in os.environ and "NPROC" not in os.environ:
-        os.environ["PJRT_NPROC"] = str(max(POOL_THREADS, os.cpu_count() or 1))
-        changed = True
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_cpu_multi_thread_eigen" not in flags:
         os.environ["XLA_FLAGS"] = (flags + " " + FLAG).strip()

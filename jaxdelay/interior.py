@@ -23,6 +23,7 @@ import numpy as np
 from ._system import make_vertex
 from .lmi.conditions import jax_ops, NUMPY, omega
 from .batched import polytope_points
+from .batched import lapack
 
 
 class InteriorResult(NamedTuple):
@@ -60,7 +61,7 @@ def _relative_margin(Om):
     dg = jnp.sqrt(jnp.abs(jnp.diag(Om)))
     dg = jnp.where(dg > 0, dg, 1.0)
     Om = Om / dg[:, None] / dg[None, :]
-    ev = jnp.linalg.eigvalsh(Om)
+    ev = lapack.eigvalsh(Om)
     scale = jnp.maximum(jnp.abs(ev[0]), jnp.abs(ev[-1]))
     m = jnp.where(scale > 0, -ev[-1] / scale, 0.0)
     return jnp.where(jnp.all(jnp.isfinite(Om)), m, jnp.nan)

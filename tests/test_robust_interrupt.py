@@ -305,33 +305,16 @@ def test_a_swallowed_interrupt_stops_the_next_sdp():
 
 def test_the_program_runs_without_the_xla_eigen_pool_and_the_library_leaves_xla_alone(tmp_path):
     """`jaxdelay` (and its workers, by inheritance) run with --xla_cpu_multi_thread_eigen=false and
-    a CPU pool of at least _xla.POOL_THREADS threads (jaxdelay/_xla.py: the batched-LAPACK deadlock of a small
-    pool); `import jaxdelay` in a user's program leaves XLA_FLAGS and PJRT_NPROC as they were; a
-    user's own setting wins."""
+    jaxlib's default CPU pool (no PJRT_NPROC: the batched-LAPACK deadlock is removed in the library,
+    jaxdelay/batched/lapack.py); `import jaxdelay` in a user's program leaves XLA_FLAGS and PJRT_NPROC as
+    they were; a user's own setting wins."""
     probe = ("import os, sys; sys.argv[0] = {argv!r}; import jaxdelay; "
              "print(os.environ.get('XLA_FLAGS', ''), os.environ.get('PJRT_NPROC', '-'))")
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXDELAY_XLA_MULTITHREAD", "PJRT_NPROC", "NPROC")}
     run = lambda argv, **extra: subprocess.run([sys.executable, "-c", probe.format(argv=argv)], capture_output=True,
                                                text=True, env={**env, **extra}, timeout=120).stdout.strip()
-    from jaxdelay import _xla
-
-    pool = str(max(_xla.POOL_THREADS, os.cpu_count() or 1))
-    assert run("/usr/bin/jaxdelay") == f"--xla_cpu_multi_thread_eigen=false {pool}"
+    assert run("/usr/bin/jaxdelay") == "--xla_cpu_multi_thread_eigen=false -"
     assert run("user_script.py") == "-"
-    assert run("/usr/bin/jaxdelay", XLA_FLAGS="--xla_cpu_multi_thread_eigen=true") == f"--xla_cpu_multi_thread_eigen=true {pool}"
+    assert run("/usr/bin/jaxdelay", XLA_FLAGS="--xla_cpu_multi_thread_eigen=true") == "--xla_cpu_multi_thread_eigen=true -"
     assert run("/usr/bin/jaxdelay", PJRT_NPROC="3") == "--xla_cpu_multi_thread_eigen=false 3"
     assert run("/usr/bin/jaxdelay", JAXDELAY_XLA_MULTITHREAD="1") == "-"
-
-
-@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads through Linux /proc")
-def test_the_program_s_cpu_pool_really_has_the_threads_it_asks_for():
-    """PJRT_NPROC is read by jaxlib's CPU client: after one batched LAPACK call the program's
-    process has that many ``tf_XLAEigen`` threads (the default would be one per core)."""
-    probe = ("import os, sys; sys.argv[0] = '/usr/bin/jaxdelay'; import jaxdelay, jax.numpy as jnp; "
-             "jnp.linalg.solve(jnp.eye(3)[None].repeat(64, 0), jnp.ones((64, 3, 1))).block_until_ready(); "
-             "print(sum(open(f'/proc/self/task/{t}/comm').read().strip() == 'tf_XLAEigen' for t in os.listdir('/proc/self/task')))")
-    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXDELAY_XLA_MULTITHREAD", "PJRT_NPROC", "NPROC")}
-    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=120)
-    from jaxdelay import _xla
-
-    assert int(out.stdout.strip()) == max(_xla.POOL_THREADS, os.cpu_count() or 1), out.stderr[-500:]

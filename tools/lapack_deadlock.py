@@ -1,15 +1,19 @@
-"""A fast reproducer of the jaxlib CPU thread-pool deadlock (README, "Known issue"; jaxdelay/_xla.py).
+"""Reproducers of the jaxlib CPU thread-pool deadlock (jaxdelay/batched/lapack.py has the cause).
 
-One jitted computation with K independent batched LAPACK kernels (LU and complex eig of 512 stacked
-6 × 6 matrices), run ``iters`` times. XLA runs independent kernels concurrently; each batched kernel
-splits its batch into tasks on the same pool and waits for them, so when as many kernels run at once
-as the pool has threads, every thread waits and the process hangs (no CPU used).
+``--mode free``: one jitted computation with K independent batched LAPACK kernels (LU and complex eig
+of 512 stacked 6 × 6 matrices), run ``iters`` times. XLA runs independent kernels concurrently; a
+jaxlib 0.10 kernel whose batch is large enough splits it into tasks on the same pool and waits for
+them, so when every pool thread is inside such a kernel the process hangs (no CPU used).
+``--mode chain`` puts an optimisation barrier between consecutive LAPACK kernels.
+``--mode library`` runs jaxdelay's own batched work instead, in the shapes where the hang was seen:
+the norm design's objective (``vmap(value_and_grad)`` of ``hinf_norm`` over a population of loops),
+``delay_margin`` and ``spectral_abscissa`` of 400 loops of order 4, ``iters`` times, with jaxdelay's
+routing of batched LAPACK calls (jaxdelay/batched/lapack.py) as the library ships it.
 
-    python tools/lapack_deadlock.py [--k 8] [--iters 200] [--mode free|chain] [--runs 5] [--timeout 90]
+    python tools/lapack_deadlock.py [--k 8] [--iters 200] [--mode free|chain|library] [--runs 5] [--timeout 90]
 
 Each run is a fresh process with the default pool (``PJRT_NPROC`` and ``NPROC`` removed); a run that
-does not finish within ``--timeout`` seconds is hung when it used no CPU for 3 s then, else slow. ``--mode chain`` puts an
-optimisation barrier between consecutive LAPACK kernels, so that at most one runs at a time.
+does not finish within ``--timeout`` seconds is hung when it used no CPU for 3 s then, else slow.
 """
 from __future__ import annotations
 
@@ -47,6 +51,38 @@ for i in range(iters):
 """
 
 
+LIBRARY_CHILD = r"""
+import sys
+import jax, jax.numpy as jnp, numpy as np
+jax.config.update("jax_enable_x64", True)
+from jaxdelay import delay_margin, hinf_norm, spectral_abscissa
+iters = int(sys.argv[2])
+rng = np.random.default_rng(0)
+K, n = 400, 4
+A = rng.standard_normal((K, n, n)) - 2.5 * np.eye(n)
+Ah = 0.4 * rng.standard_normal((K, n, n))
+B, C, D = rng.standard_normal((K, n, 2)), rng.standard_normal((K, 2, n)), np.zeros((K, 2, 2))
+vg = jax.jit(jax.vmap(jax.value_and_grad(lambda a, ah, b, c, d: hinf_norm(a, ah, b, c, d, 0.3))))
+for i in range(iters):
+    s = 1.0 + 1e-3 * i
+    out = (vg(A * s, Ah, B, C, D), delay_margin(A * s, Ah), spectral_abscissa(A * s, Ah, np.full(K, 0.3)))
+    jax.block_until_ready(out)
+"""
+
+
+def _thread_waits(pid: int) -> str:
+    """How the process's threads wait, e.g. '22 futex_do_wait' (Linux /proc; '' where unreadable)."""
+    counts: dict[str, int] = {}
+    try:
+        for t in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{t}/wchan") as f:
+                w = f.read().strip() or "running"
+            counts[w] = counts.get(w, 0) + 1
+    except OSError:
+        return ""
+    return ", ".join(f"{c} {w}" for w, c in sorted(counts.items(), key=lambda x: -x[1]))
+
+
 def _cpu_ticks(pid: int) -> int | None:
     try:
         with open(f"/proc/{pid}/stat") as f:
@@ -62,7 +98,8 @@ def run_once(k: int, iters: int, mode: str, timeout: float, env_extra: dict | No
     env = {key: v for key, v in os.environ.items() if key not in ("PJRT_NPROC", "NPROC")}
     env.update(env_extra or {})
     t0 = time.monotonic()
-    p = subprocess.Popen([sys.executable, "-c", CHILD, str(k), str(iters), mode], env=env,
+    p = subprocess.Popen([sys.executable, "-c", LIBRARY_CHILD if mode == "library" else CHILD, str(k), str(iters), mode],
+                         env=env,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         code = p.wait(timeout)
@@ -71,23 +108,25 @@ def run_once(k: int, iters: int, mode: str, timeout: float, env_extra: dict | No
         a = _cpu_ticks(p.pid)
         time.sleep(3.0)
         b = _cpu_ticks(p.pid)
+        waits = _thread_waits(p.pid)
         p.kill()
         p.wait()
-        return ("hung" if a is not None and a == b else "slow"), time.monotonic() - t0
+        hung = a is not None and a == b
+        return ("hung" if hung else "slow") + (f" [{waits}]" if hung and waits else ""), time.monotonic() - t0
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--k", type=int, default=8)
     ap.add_argument("--iters", type=int, default=200)
-    ap.add_argument("--mode", choices=["free", "chain"], default="free")
+    ap.add_argument("--mode", choices=["free", "chain", "library"], default="free")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--timeout", type=float, default=90.0)
     a = ap.parse_args(argv)
     results = [run_once(a.k, a.iters, a.mode, a.timeout) for _ in range(a.runs)]
     for i, (what, s) in enumerate(results, 1):
         print(f"run {i}: {what} ({s:.0f} s)")
-    hung = sum(w == "hung" for w, _ in results)
+    hung = sum(w.startswith("hung") for w, _ in results)
     print(f"{hung} of {a.runs} hung (mode {a.mode}, K = {a.k}, {a.iters} iterations, default pool)")
     return 1 if hung else 0
 

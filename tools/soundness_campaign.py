@@ -65,8 +65,8 @@ def _run_chunks(jobs, workers, out, stall_s, retries=3):
     """Run the chunks in spawned processes, ``workers`` at a time, with a watchdog.
 
     A chunk whose log has not grown for ``stall_s`` seconds is killed and rerun from its start
-    (its cases are deterministic): jaxlib's batched LAPACK kernels can deadlock in
-    ``ParallelBatchMap`` (README, "Known issue"), and a wedged worker would stop the campaign.
+    (its cases are deterministic): a wedged worker (such as jaxlib 0.10's ``ParallelBatchMap`` deadlock
+    before jaxdelay/batched/lapack.py routed the batched LAPACK calls) would stop the campaign.
     Every kill is recorded and reported; a chunk that stalls ``retries`` times is given up.
     """
     ctx = mp.get_context("spawn")

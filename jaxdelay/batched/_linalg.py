@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from . import lapack
+
 UNROLL_MAX = 3
 
 
@@ -49,7 +51,7 @@ def solve(M, R):
     """Solve M X = R for stacks M (..., n, n), R (..., n, k). NaN/inf (never an error) if singular."""
     n = M.shape[-1]
     if n > UNROLL_MAX:
-        return jnp.linalg.solve(M, R)
+        return lapack.solve(M, R)
     shape = jnp.broadcast_shapes(M.shape[:-2], R.shape[:-2])
     dt = jnp.result_type(M, R)
     M = jnp.broadcast_to(M, shape + M.shape[-2:]).astype(dt)
@@ -107,6 +109,6 @@ def sigma_max(H):
         disc = 0.25 * (a - d) ** 2 + (b.real ** 2 + b.imag ** 2)
         lam = 0.5 * (a + d) + jnp.where(disc > 0, jnp.sqrt(jnp.where(disc > 0, disc, 1.0)), 0.0)
     else:
-        lam = jnp.linalg.eigvalsh(G)[..., -1]
+        lam = lapack.eigvalsh(G)[..., -1]
     pos = lam > 0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, lam, 1.0)), 0.0)   # no inf·0 in the derivative at 0

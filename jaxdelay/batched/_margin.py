@@ -43,6 +43,7 @@ from .._aot import cached
 from ._common import (CHUNK_BYTES, CHUNK_MAX, batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype,
                       float_dtype)
 from ._linalg import solve as small_solve
+from . import lapack
 
 DEFAULT_NEWTON = 3
 REAL_TOL = 1e-6        # |Im λ| ≤ this·|λ|: λ counts as real (a simple real λ comes out exactly real)
@@ -131,16 +132,14 @@ def pencil(A, Ah):
         Y1 = (2.0 * Ah.ravel() @ cm).reshape(n * n, n * n)
     else:
         Y2, Y0, Y1 = (_projected(P, sign) for P, sign in ((A + Ah, 1.0), (Ah - A, 1.0), (2.0 * Ah, -1.0)))
-    top = jnp.linalg.solve(Y2[:ns, :ns], jnp.concatenate([Y0[:ns, :ns], Y1[:ns, ns:]], axis=1))
+    top = lapack.solve(Y2[:ns, :ns], jnp.concatenate([Y0[:ns, :ns], Y1[:ns, ns:]], axis=1))
     if ns == n * n:                                   # n = 1: no antisymmetric part
         return -top
-    # The second factorisation waits for the first (an optimisation barrier, no copy): two
-    # independent batched LAPACK factorisations can run at once on XLA's CPU pool, each splitting
-    # its batch over the same pool and waiting for it, which deadlocks a pool of two threads
-    # (jaxlib 0.10.2, jax::ParallelBatchMap; see jaxdelay/_xla.py).
+    # The second factorisation waits for the first (an optimisation barrier, no copy): kept from before
+    # the routing of batched LAPACK calls (lapack.py), which alone keeps each kernel off the pool.
     top, Y2a = jax.lax.optimization_barrier((top, Y2[ns:, ns:]))
     rhs = jnp.concatenate([jnp.zeros_like(Y1[ns:, :ns]), Y0[ns:, ns:]], axis=1) - Y1[ns:, :ns] @ top
-    return -jnp.concatenate([top, jnp.linalg.solve(Y2a, rhs)], axis=0)
+    return -jnp.concatenate([top, lapack.solve(Y2a, rhs)], axis=0)
 
 
 def _candidates(A, Ah, lam, X):
@@ -230,10 +229,10 @@ def _margin_one(A, Ah, newton: int):
     sg = jax.lax.stop_gradient
     finite = jnp.all(jnp.isfinite(A)) & jnp.all(jnp.isfinite(Ah))
     A0, Ah0 = (jnp.where(finite, sg(x), 0.0) for x in (A, Ah))
-    ev0 = jnp.linalg.eigvals(A0 + Ah0)
+    ev0 = lapack.eigvals(A0 + Ah0)
     hurwitz = jnp.max(ev0.real) < 0
     A1 = jnp.where(hurwitz, A0, -jnp.eye(A.shape[-1], dtype=A.dtype))   # keep the pencil regular
-    lam, X = jnp.linalg.eig(pencil(A1, Ah0))
+    lam, X = lapack.eig(pencil(A1, Ah0))
     w, h, ok = _candidates(A1, Ah0, lam, X)
     # polish only the smallest crossing delays: the eigenproblem orders them to ~1e-10 already
     _, top = jax.lax.top_k(-jnp.where(ok, h, jnp.inf), min(POLISH, h.shape[-1]))

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._common import batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype, float_dtype
+from . import lapack
 from ._linalg import solve as small_solve
 
 DEFAULT_NODES = 10      # collocation intervals where they cannot be chosen from the data (traced inputs)
@@ -94,7 +95,7 @@ def nodes_for_scale(R, newton: int = DEFAULT_NEWTON) -> int:
 
 def _norm2(M):
     """Spectral norm of a stack (..., n, n) (the largest singular value)."""
-    return jnp.linalg.svd(M, compute_uv=False)[..., 0]
+    return lapack.svd(M, compute_uv=False)[..., 0]
 
 
 def _root_scale(nA, nAh, h, alpha):
@@ -107,7 +108,7 @@ def _root_scale(nA, nAh, h, alpha):
 def _first_guess(A, Ah, h):
     """R of each system at α = the spectral abscissa of A + A_h, clipped to [−1/h, 0] (a guess:
     the verification after the first pass decides)."""
-    a0 = jnp.linalg.eigvals(A + Ah).real.max(-1)
+    a0 = lapack.eigvals(A + Ah).real.max(-1)
     a0 = jnp.clip(a0, -1.0 / jnp.where(h > 0, h, 1.0), 0.0)
     R = _root_scale(_norm2(A), _norm2(Ah), h, a0)
     return jnp.where(h > 0, R, 0.0)
@@ -136,7 +137,7 @@ def nodes_for(A, Ah, h, newton: int = DEFAULT_NEWTON) -> int:
 
 def _trace_solve(M, R):
     """tr(M⁻¹ R) for stacks of n×n: unrolled elimination for small n, LAPACK above."""
-    X = small_solve(M, R) if M.shape[-1] <= NEWTON_UNROLL_MAX else jnp.linalg.solve(M, R)
+    X = small_solve(M, R) if M.shape[-1] <= NEWTON_UNROLL_MAX else lapack.solve(M, R)
     return jnp.trace(X, axis1=-2, axis2=-1)
 
 
@@ -170,7 +171,7 @@ def _newton(A, Ah, h, s, iters: int):
 
 def _null_vectors(M):
     """Unit left/right null vectors u, v of (nearly) singular M (k, n, n), and σ_{n−1}(M) (inf for n = 1)."""
-    U, S, Vh = jnp.linalg.svd(M)
+    U, S, Vh = lapack.svd(M)
     u, v = U[..., :, -1], jnp.conj(Vh[..., -1, :])
     second = S[..., -2] if M.shape[-1] > 1 else jnp.full(S.shape[:-1], jnp.inf, S.dtype)
     return u, v, second
@@ -220,13 +221,13 @@ def _starts(A, Ah, h, num: int, N: int):
     cdt = complex_dtype(A.dtype)
     n = A.shape[-1]
     positive = h > 0
-    ev = jnp.linalg.eigvals(generator_matrix(A, Ah, jnp.where(positive, h, 1.0), N)).astype(cdt)
+    ev = lapack.eigvals(generator_matrix(A, Ah, jnp.where(positive, h, 1.0), N)).astype(cdt)
     bound = _norm2(A) + _norm2(Ah) * jnp.exp(-ev.real * h)
     key = jnp.where(jnp.abs(ev) <= PLAUSIBLE * bound + 1e-8, ev.real, -jnp.inf)
     k = min(num, ev.shape[-1])
     key, idx = jax.lax.top_k(key, k)
     start = jnp.where(key > -jnp.inf, ev[idx], -jnp.inf + 0j)
-    ev0 = jnp.linalg.eigvals(A + Ah).astype(cdt)
+    ev0 = lapack.eigvals(A + Ah).astype(cdt)
     k0 = min(num, n)
     start0 = ev0[jax.lax.top_k(ev0.real, k0)[1]]
     start0 = jnp.concatenate([start0, jnp.full((k - k0,), -jnp.inf + 0j, dtype=cdt)])
