@@ -226,11 +226,14 @@ def _full_window_terms(lay: _Layout, N: int, U):
     return out
 
 
-def bl_matrix(vertex, F, lk, coef, gamma2, alpha, N: int, rate_bound: bool, *, shift=None, ops=NUMPY, corner=None):
+def bl_matrix(vertex, F, lk, coef, gamma2, alpha, N: int, rate_bound: bool, *, shift=None, ops=NUMPY, corner=None,
+              rcc: bool = True):
     """The order-N matrix Φ at one vertex and one α (module docstring); the condition is Φ ≺ 0.
 
     ``corner`` ("d" or "d_min"): the two-sided form at ḣ = d or ḣ = d_min; None: the one-sided
     (``rate_bound``) or any-rate form. Block order: ζ of the module docstring, then w, the S row, z.
+    ``rcc`` False leaves out the bound of −h_M ∫ ẋ'Sẋ over the two pieces (the reciprocally convex
+    terms) for a family that bounds it otherwise (:mod:`.free_matrix`).
     """
     cl = closed_loop(vertex, F)
     n, q, r = cl.A.shape[-1], cl.B.shape[-1], cl.C.shape[-2]
@@ -248,7 +251,9 @@ def bl_matrix(vertex, F, lk, coef, gamma2, alpha, N: int, rate_bound: bool, *, s
         M = _xi_two_sided(lay, N, alpha, P, Pi_A, coef, corner)
     else:
         M = _xi_one_sided(lay, N, alpha, P, Pi_A, coef)
-    M = M + E0.T @ R @ E0 - E2.T @ R @ E2 + _rcc_terms(lay, N, S, lk["X"], ops)
+    M = M + E0.T @ R @ E0 - E2.T @ R @ E2
+    if rcc:
+        M = M + _rcc_terms(lay, N, S, lk["X"], ops)
     if two:  # (1 − ḣ) x₁'(Q₂ − Q) x₁ at this corner's ḣ
         c = coef["one_minus_" + corner]
         M = M + E0.T @ lk["Q"] @ E0 + c * (E1.T @ (lk["Q2"] - lk["Q"]) @ E1) - E2.T @ lk["Q2"] @ E2
