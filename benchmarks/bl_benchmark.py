@@ -5,7 +5,10 @@ feasibility LMI at γ = 1). For each condition and delay-rate setting, :func:`ja
 and bisects h_max (relative width ``--rtol``); the value printed is the largest h_max whose certificate
 the exact verifier accepted, re-verified here from its JSON form. Run from the repository root:
 
-    python benchmarks/bl_benchmark.py [--rtol 1e-4] [--conditions wirtinger,bessel-legendre-2] [--rates ...]
+    python benchmarks/bl_benchmark.py [--rtol 1e-4] [--conditions wirtinger,bessel-legendre-2] [--rates ...] [--table]
+
+``--table`` prints the results once more at the end as a Markdown table (a row per rate, a column per
+condition), as in docs/certificate-conditions.md.
 
 Rates: ``const`` (d = d_min = 0), ``mu=X`` (|ḣ| ≤ X: d = X, d_min = −X), ``one=X`` (ḣ ≤ X, unbounded
 below), ``any`` (any rate).
@@ -68,18 +71,27 @@ def main(argv=None):
     jax.config.update("jax_enable_x64", True)
     ap = argparse.ArgumentParser()
     ap.add_argument("--rtol", type=float, default=1e-4)
-    ap.add_argument("--conditions", default="bessel-legendre-0,wirtinger,bessel-legendre-2,bessel-legendre-3")
+    ap.add_argument("--conditions", default="bessel-legendre-0,wirtinger,bessel-legendre-2,bessel-legendre-3,free-matrix")
     ap.add_argument("--rates", default=",".join(RATES))
+    ap.add_argument("--table", action="store_true", help="also print a Markdown table (rates × conditions) at the end")
     a = ap.parse_args(argv)
     import jaxdelay
 
     print(f"# jaxdelay from {jaxdelay.__file__}")
     print("condition | rate | certified h_max | re-verified | seconds")
+    conds, cells = a.conditions.split(","), {}
     for rate in a.rates.split(","):
-        for cond in a.conditions.split(","):
+        for cond in conds:
             h, wall, ok = margin(cond, rate, a.rtol)
             hs = "none" if h is None else f"{h:.4f}"
+            # a value whose stored certificate did not re-verify is not printed as certified
+            cells[rate, cond] = hs if ok or h is None else f"{hs} (not re-verified)"
             print(f"{cond} | {rate} | {hs} | {ok} | {wall:.1f}", flush=True)
+    if a.table:
+        print("\n| rate | " + " | ".join(f"`{c}`" for c in conds) + " |")
+        print("|---|" + "---|" * len(conds))
+        for rate in a.rates.split(","):
+            print(f"| {rate} | " + " | ".join(cells[rate, c] for c in conds) + " |")
 
 
 if __name__ == "__main__":

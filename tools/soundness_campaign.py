@@ -2,6 +2,7 @@
 
     python tools/soundness_campaign.py --count 1000 --workers 2 --design-every 9 --out campaign/
     python tools/soundness_campaign.py --loop --count 40 --workers 1 --design-every 5 --out campaign-loop/
+    python tools/soundness_campaign.py --loop --conditions free-matrix --count 12 --workers 1 --design-every 3 --out fm/
 
 The plants are cut into chunks of ``--chunk`` (:func:`benchmarks.sections.soundness.campaign` with
 ``start``), so the cases are those of one serial run; each chunk writes ``part-k.json`` (tallies
@@ -27,7 +28,7 @@ _xla.configure_program()
 
 
 def _part(args):
-    k, start, count, design_every, out, loop = args
+    k, start, count, design_every, out, loop, only = args
     _xla.configure_program()
     import jax
 
@@ -36,7 +37,7 @@ def _part(args):
 
     log = open(Path(out) / f"part-{k}.log", "w", buffering=1)
     t0 = time.perf_counter()
-    res = campaign(count, design_every=design_every, start=start, log=lambda s: print(s, file=log), loop=loop)
+    res = campaign(count, design_every=design_every, start=start, log=lambda s: print(s, file=log), loop=loop, only=only)
     res["wall_s"] = time.perf_counter() - t0
     for t in res["tallies"].values():
         t["covered"] = sorted(t["covered"])
@@ -117,7 +118,18 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=Path("campaign"))
     ap.add_argument("--loop", action="store_true",
                     help="plants with a delay in the loop (delayed measurement / delayed input, n up to 6)")
+    ap.add_argument("--conditions", default=None,
+                    help="comma-separated condition families to use (e.g. free-matrix); default every registered one")
     a = ap.parse_args(argv)
+    only = None if a.conditions is None else tuple(a.conditions.split(","))
+    if only is not None:
+        from jaxdelay.lmi.conditions import families
+
+        unknown = sorted(set(only) - set(families()))
+        if unknown:
+            print(f"--conditions: unknown famil{'ies' if len(unknown) > 1 else 'y'} {', '.join(unknown)}; expected some "
+                  f"of {', '.join(sorted(families()))}", file=sys.stderr)
+            return 2
     a.out.mkdir(parents=True, exist_ok=True)
     bounds = list(range(0, a.count, a.chunk)) + [a.count]
     jobs, parts = [], []
@@ -126,7 +138,7 @@ def main(argv=None):
         if f.exists():
             parts.append(json.loads(f.read_text()))
         else:
-            jobs.append((k, bounds[k], bounds[k + 1] - bounds[k], a.design_every, str(a.out), a.loop))
+            jobs.append((k, bounds[k], bounds[k + 1] - bounds[k], a.design_every, str(a.out), a.loop, only))
     t0 = time.perf_counter()
     new, hangs = _run_chunks(jobs, max(1, a.workers), a.out, a.stall)
     hangs_file = a.out / "hangs.json"

@@ -96,14 +96,16 @@ def random_plant(seed: int, loop: str | None = None, n_max: int = 4):
     return sys_, F, f"n={n} N={N} m={m} p={p} {'unstable' if open_loop > 0 else 'stable'} open loop, varying {side}{tag}"
 
 
-def conditions(dof: bool, d):
+def conditions(dof: bool, d, only=None):
     """One condition of every registered family for this controller kind and rate bound (generic:
-    the first accepted name that parses, with ``-N`` orders set to 1)."""
+    the first accepted name that parses, with ``-N`` orders set to 1); ``only``: those families only."""
     from jaxdelay.errors import InputError
     from jaxdelay.lmi.conditions import families
 
     out = []
     for fam, cls in sorted(families().items()):
+        if only is not None and fam not in only:
+            continue
         for name in cls.names_accepted():
             name = name.replace("-N", "-1").replace("N", "1") if name.endswith("N") else name
             try:
@@ -296,14 +298,24 @@ def _dof_controller(F, rng, nc: int = 1):
 
 
 def campaign(count: int, seed: int = 0, design_every: int = 5, design_count: int | None = None, log=None,
-             start: int = 0, loop: bool = False) -> dict:
+             start: int = 0, loop: bool = False, only=None) -> dict:
     """Run ``count`` fixed-gain cases, plants ``start … start + count − 1`` (and designs on every
     ``design_every``-th plant, at most ``design_count``); returns the tallies per kind (``fixed``,
     ``design``) and the false cases. Disjoint ``start`` ranges split one campaign over processes
     (``tools/soundness_campaign.py``) with the same cases as one run. ``loop``: plants with a delay in the loop
     (:func:`random_plant`; a delayed measurement and a delayed input alternate in pairs, n ≤ 6 for SOF, ≤ 5 for
-    DOF so that the augmented loop fits the padding)."""
+    DOF so that the augmented loop fits the padding). ``only``: the condition families used (default every
+    registered one)."""
     from jaxdelay.lmi.analysis import analyze
+
+    if only is not None:
+        from jaxdelay.errors import InputError
+        from jaxdelay.lmi.conditions import families
+
+        unknown = sorted(set(only) - set(families()))
+        if unknown:
+            raise InputError(f"unknown condition famil{'ies' if len(unknown) > 1 else 'y'} {', '.join(unknown)}; "
+                             f"expected some of {', '.join(sorted(families()))}", field="--conditions")
 
     tallies = {k: {"tried": 0, "certified": 0, "false": 0, "max_norm_ratio": 0.0, "max_sim_ratio": 0.0, "wall_s": 0.0,
                    "covered": set(), "fine_dt": 0, "errors": 0} for k in ("fixed", "design")}
@@ -318,7 +330,7 @@ def campaign(count: int, seed: int = 0, design_every: int = 5, design_count: int
             system, F0, desc = random_plant(seed + i)
         d = None if rng.random() < 0.4 else float(rng.uniform(0.0, 0.9))
         h = float(rng.uniform(0.05, 1.5))
-        conds = conditions(dof, d)
+        conds = conditions(dof, d, only)
         cond = conds[(i // 2) % len(conds)]
         t0 = time.perf_counter()
         ctrl = _dof_controller(F0, rng) if dof else F0

@@ -57,12 +57,12 @@ def _loop_bounds(sys_, controller, h_max, d, sim: bool) -> dict:
 @click.option("--hmax", "h_max", type=float, required=True, callback=positive_float("--hmax"), help="Delay bound h_max > 0.")
 @click.option("--d", "d", type=float, default=None, callback=nonneg_float("--d"),
               help="Delay-rate bound ḣ ≤ d: uses Theorem 1 (2 for DOF). Absent: Corollary 1 (2), any delay rate. d ≥ 1 falls back to Corollary 1.")
-@click.option("--dmin", "d_min", type=float, default=None, callback=finite_float("--dmin"), help="Lower delay-rate bound d_min ≤ ḣ (two-sided, with --d; needs --condition wirtinger or bessel-legendre-N, whose two-sided form splits the integral state at t−h(t) and checks the corners ḣ ∈ {d_min, d}). Absent: ḣ unbounded below (the paper's setting). A negative value: --dmin=-0.5 or --dmin -0.5.")
+@click.option("--dmin", "d_min", type=float, default=None, callback=finite_float("--dmin"), help="Lower delay-rate bound d_min ≤ ḣ (two-sided, with --d; needs --condition wirtinger, bessel-legendre-N or free-matrix, whose two-sided form splits the integral state at t−h(t) and checks the corners ḣ ∈ {d_min, d}). Absent: ḣ unbounded below (the paper's setting). A negative value: --dmin=-0.5 or --dmin -0.5.")
 @click.option("--gamma", type=float, default=None, callback=positive_float("--gamma"),
               help="Only decide whether γ = GAMMA is certified (the certificate is written at GAMMA).")
 @click.option("--largest-hmax", is_flag=True, help="With --gamma: bisect for the largest certified h_max (starting from --hmax as a bracket hint).")
 @click.option("--condition", default=None, metavar="NAME",
-              help="LMI condition: the paper's (default, by --d and the controller kind), wirtinger, or bessel-legendre-N (rate-bounded with --d).")
+              help="LMI condition: the paper's (default, by --d and the controller kind), wirtinger, bessel-legendre-N or free-matrix (rate-bounded with --d).")
 @click.option("--out", "out", default=None, help="Write the verified certificate (JSON) here (atomically).")
 @click.option("--no-sim-bound", is_flag=True, help="Skip the simulated-gain lower bound (the constant-delay H∞ norms are always reported).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object (keys certified, gamma, lower_bounds, ...) on stdout.")

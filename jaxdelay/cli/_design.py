@@ -23,7 +23,7 @@ def _progress(enabled: bool):
               help="Delay bound h_max > 0 (with --largest-hmax: a starting bracket, optional).")
 @click.option("--d", "d", type=float, default=None, callback=nonneg_float("--d"),
               help="Delay-rate bound ḣ ≤ d: Theorem 1 (2 for DOF). Absent: Corollary 1 (2), any delay rate.")
-@click.option("--dmin", "d_min", type=float, default=None, callback=finite_float("--dmin"), help="Lower delay-rate bound d_min ≤ ḣ (two-sided, with --d; needs --condition wirtinger or bessel-legendre-N, whose two-sided form splits the integral state at t−h(t) and checks the corners ḣ ∈ {d_min, d}). Absent: ḣ unbounded below (the paper's setting). A negative value: --dmin=-0.5 or --dmin -0.5.")
+@click.option("--dmin", "d_min", type=float, default=None, callback=finite_float("--dmin"), help="Lower delay-rate bound d_min ≤ ḣ (two-sided, with --d; needs --condition wirtinger, bessel-legendre-N or free-matrix, whose two-sided form splits the integral state at t−h(t) and checks the corners ḣ ∈ {d_min, d}). Absent: ḣ unbounded below (the paper's setting). A negative value: --dmin=-0.5 or --dmin -0.5.")
 @click.option("--controller", type=click.Choice(["sof", "dof"]), default="sof", show_default=True, help="Static or dynamic output feedback.")
 @click.option("--nc", type=int, default=None, help="DOF controller order (default: the plant order n).")
 @click.option("--structure", "structure", default=None, metavar="FILE",
@@ -41,7 +41,7 @@ def _progress(enabled: bool):
               help="spectral: F'F < αI; trace: trace(F'F) < α (the paper's eq. 28).")
 @click.option("--decay", type=float, default=None, callback=nonneg_float("--decay"), help="Decay-rate shift σ ≥ 0 (eq. 29).")
 @click.option("--condition", default=None, metavar="NAME",
-              help="Certify under this LMI condition: the paper's (default), wirtinger, or bessel-legendre-N (warm start from the paper's design, then descent).")
+              help="Certify under this LMI condition: the paper's (default), wirtinger, bessel-legendre-N or free-matrix (warm start from the paper's design, then descent).")
 @click.option("--objective", type=click.Choice(["certified", "norm"]), default="certified", show_default=True,
               help="certified: minimise the certified γ; norm: minimise the largest constant-delay H∞ norm over the "
                    "vertices and delays in [0, h_max] (a lower bound on any certificate's γ; the controller is NOT "

@@ -24,7 +24,7 @@ def _progress(e):
 @click.option("--controller", type=click.Choice(["sof", "dof"]), multiple=True, help="Only these controllers (repeatable).")
 @click.option("--no-max-h", is_flag=True, help="Skip the largest-h_max searches (faster).")
 @click.option("--condition", default=None, metavar="NAME",
-              help="Also design every row under this stronger condition (wirtinger, bessel-legendre-N), warm-started "
+              help="Also design every row under this stronger condition (wirtinger, bessel-legendre-N, free-matrix), warm-started "
                    "from our paper-condition design; adds its γ at the paper's h_max and h_max at the paper's γ. Slow.")
 @click.option("--quiet", is_flag=True, help="No progress lines on stderr.")
 @click.option("--out", "out", default=None, metavar="DIR",
@@ -51,7 +51,7 @@ def command(as_json, example, controller, no_max_h, condition, quiet, out, markd
     if condition is not None:
         from ..lmi.conditions import PaperCondition, get_condition
         if condition in PaperCondition.names_accepted():
-            raise InputError("--condition adds a stronger family (wirtinger, bessel-legendre-N); the paper's "
+            raise InputError("--condition adds a stronger family (wirtinger, bessel-legendre-N, free-matrix); the paper's "
                              "conditions are the table itself", field="--condition")
         get_condition(condition, field="--condition")  # unknown names: one line, exit 2
 

@@ -198,8 +198,9 @@ class Condition(abc.ABC):
             raise InputError(f"d_min must be a finite number (a lower bound on the delay rate), got {d_min!r}", source, field)
         d_min = float(d_min)
         if not self.supports_d_min:
+            two = ", ".join(n for c in families().values() if c.supports_d_min for n in c.names_accepted())
             raise InputError(f"{self.name} has no lower delay-rate bound; d_min needs a two-sided condition "
-                             f"(wirtinger or bessel-legendre-N)", source, field)
+                             f"({two})", source, field)
         if d is None:
             raise InputError("d_min needs an upper delay-rate bound d as well", source, field)
         if d_min > d:
