@@ -114,7 +114,7 @@ def _certify(cond, h, d, d_min):
     return r.certificate if r.certified else None
 
 
-# Any delay rate at 2.145: the largest h_max free-matrix certifies here is 2.1797 by bisection, wirtinger's
+# Any delay rate at 2.145: the largest h_max free-matrix certifies here is 2.1807 by bisection, wirtinger's
 # 2.1113 (benchmarks/bl_benchmark.py, docs/certificate-conditions.md): 1.6 % inside one, 1.6 % beyond the other.
 H_ANY = 2.145
 
@@ -148,7 +148,7 @@ def test_verifier_round_trip_and_tampering_refused(fm_any):
 
 
 def test_two_sided_beyond_wirtinger_at_rate_08():
-    """|ḣ| ≤ 0.8 at 2.175: free-matrix's own bisection 2.2109, wirtinger's 2.1377 (1.6 % / 1.7 % either side)."""
+    """|ḣ| ≤ 0.8 at 2.175: free-matrix's own bisection 2.2128, wirtinger's 2.1377 (1.7 % / 1.7 % either side)."""
     cert = _certify("free-matrix", 2.175, 0.8, -0.8)
     assert cert is not None and cert.d_min == -0.8
     rep = verify(_bench_plant(), from_dict(json.loads(json.dumps(cert.to_dict()))))
