@@ -11,6 +11,7 @@ h_max is compared with the constant-delay margin of every vertex's closed loop
 plant whose margin is finite, bisected to 1 % below a cap of 1.5 × the margin). Clarabel only. Run from the repository root:
 
     python benchmarks/bl_soundness.py --count 40
+    python benchmarks/bl_soundness.py --count 9 --condition free-matrix   # another family, same cases
 """
 from __future__ import annotations
 
@@ -35,6 +36,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--count", type=int, default=40)
     ap.add_argument("--start", type=int, default=0)
+    ap.add_argument("--condition", default=None,
+                    help="a condition name to use for every plant (default bessel-legendre-N, N cycling 2, 3)")
     a = ap.parse_args(argv)
     print(f"# jaxdelay from {jaxdelay.__file__}")
     tally = {"tried": 0, "certified": 0, "false": 0, "margin_cases": 0, "margin_false": 0, "errors": 0,
@@ -48,7 +51,7 @@ def main(argv=None):
         d = None if mode == 0 else float(rng.uniform(0.0, 0.9))
         d_min = -float(rng.uniform(0.0, 1.0)) if mode == 2 else None
         h = float(rng.uniform(0.05, 1.5))
-        name = f"bessel-legendre-{N}"
+        name = a.condition or f"bessel-legendre-{N}"
         label = f"{name} d={d} d_min={d_min}"
         tally["tried"] += 1
         try:

@@ -180,3 +180,24 @@ def test_design_under_free_matrix():
     assert r.certified and r.certificate.condition == "free-matrix"
     assert verify(s, from_dict(json.loads(json.dumps(r.certificate.to_dict())))).certified
     assert r.gamma <= co.gamma * (1 + 1e-9)
+
+
+def test_chosen_by_name_in_the_cli_and_sweep_specs(cli, tmp_path):
+    """``--condition free-matrix`` (analyze, then verify of its file) and ``condition = "free-matrix"`` with a
+    two-sided ``d_min`` in a sweep spec."""
+    out = tmp_path / "c.json"
+    F = [[-11.051296232686914, 0.9633505665947336]]
+    code, stdout, _ = cli("analyze", "paper:2", "--gain", json.dumps(F), "--hmax", "0.51", "--condition", "free-matrix",
+                          "--json", "--out", out)
+    res = json.loads(stdout)
+    assert code == 0 and res["certified"] and res["condition"] == "free-matrix"
+    cert = json.loads(out.read_text())
+    assert cert["condition"] == "free-matrix" and np.shape(cert["Zb"]) == (12, 12) and cert["d"] is None
+    code, _, _ = cli("verify", "paper:2", out)
+    assert code == 0
+    from jaxdelay.sweep import spec_from_dict
+
+    spec = spec_from_dict({"system": "paper:2", "gain": F, "condition": "free-matrix", "d_min": "-d",
+                           "grid": {"h_max": [0.51], "gamma": [2.0], "d": [0.3]}})
+    cond = spec.condition_at(0.3)
+    assert spec.condition == "free-matrix" and cond.name == "free-matrix" and cond.d_min == -0.3 and cond.two_sided
