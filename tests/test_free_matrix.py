@@ -188,7 +188,7 @@ def test_chosen_by_name_in_the_cli_and_sweep_specs(cli, tmp_path):
     out = tmp_path / "c.json"
     F = [[-11.051296232686914, 0.9633505665947336]]
     code, stdout, _ = cli("analyze", "paper:2", "--gain", json.dumps(F), "--hmax", "0.51", "--condition", "free-matrix",
-                          "--json", "--out", out)
+                          "--no-sim-bound", "--json", "--out", out)
     res = json.loads(stdout)
     assert code == 0 and res["certified"] and res["condition"] == "free-matrix"
     cert = json.loads(out.read_text())
