@@ -198,7 +198,7 @@ def analyze(system: System, controller, h_max: float | None = None, d: float | N
     h_max : delay bound (> 0).
     d : delay-rate bound (Theorem 1/2); None for Corollary 1/2 (any rate).
     d_min : lower delay-rate bound (ḣ ≥ d_min, needs ``d`` and a condition with a two-sided form:
-        ``wirtinger`` or ``bessel-legendre-N``); None: ḣ unbounded below (the paper's setting).
+        ``wirtinger``, ``bessel-legendre-N`` or ``free-matrix``); None: ḣ unbounded below (the paper's setting).
     gamma : if given, only decide feasibility at this γ (the certificate is written at γ).
     condition : a :class:`~jaxdelay.lmi.conditions.Condition` or its name (``"wirtinger"``, …);
         None: the paper's (Theorem 1/2 with d, Corollary 1/2 without).
