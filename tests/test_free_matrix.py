@@ -201,3 +201,15 @@ def test_chosen_by_name_in_the_cli_and_sweep_specs(cli, tmp_path):
                            "grid": {"h_max": [0.51], "gamma": [2.0], "d": [0.3]}})
     cond = spec.condition_at(0.3)
     assert spec.condition == "free-matrix" and cond.name == "free-matrix" and cond.d_min == -0.3 and cond.two_sided
+
+
+def test_too_large_an_sdp_is_refused_before_it_is_built():
+    """free-matrix's unknowns grow as 36n²: on a 60-state plant its conic data need far more memory than any
+    machine has, and analyze refuses at once, naming the condition (as for a high Bessel–Legendre order)."""
+    rng = np.random.default_rng(0)
+    n = 60
+    A = rng.normal(size=(n, n)) - 12 * np.eye(n)
+    s = make_system(A=A, Ah=0.1 * rng.normal(size=(n, n)), Bw=np.ones((n, 1)), Bu=np.ones((n, 1)), Cz=np.ones((1, n)),
+                    Cy=np.ones((1, n)))
+    with pytest.raises(InputError, match="free-matrix on this plant is an SDP of .* smaller condition"):
+        analyze(s, np.zeros((1, 1)), 0.3, 0.3, condition="free-matrix", d_min=-0.3)

@@ -225,7 +225,7 @@ def check_sdp_size(plant, condition, h_max, d, source=None, field="condition") -
     ``bessel-legendre-99`` on a 2-state plant needs over 200 GiB by that count (it ended in a MemoryError
     at 30 GiB after minutes). Refused when the bound exceeds this machine's memory.
     """
-    if condition.level() is None:  # a condition of fixed structure (the paper's, Wirtinger): its size grows with n only
+    if condition.family == "paper":  # the smallest structure: its size grows with n only (free-matrix's as 36n²)
         return
     size, orders = data_size(plant, condition, h_max, d)
     need = (size + 1) * sum(k * k for k in orders) * 8
@@ -233,4 +233,5 @@ def check_sdp_size(plant, condition, h_max, d, source=None, field="condition") -
     if have is not None and need > have:
         raise InputError(f"{condition.name} on this plant is an SDP of {size} unknowns and {len(orders)} blocks of order "
                          f"{max(orders)}: its data need at least {need / 2**30:.3g} GiB, this machine has "
-                         f"{have / 2**30:.3g} GiB; use a lower order", source, field)
+                         f"{have / 2**30:.3g} GiB; use a {'lower order' if condition.level() is not None else 'smaller condition'}",
+                         source, field)
