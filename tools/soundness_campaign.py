@@ -2,6 +2,8 @@
 
     python tools/soundness_campaign.py --count 1000 --workers 2 --design-every 9 --out campaign/
     python tools/soundness_campaign.py --loop --count 40 --workers 1 --design-every 5 --out campaign-loop/
+    python tools/soundness_campaign.py --loop --count 12 --workers 1 --design-every 1 --design-max-iter 4 \
+        --design-seconds 120 --out campaign-loop-dof/      # DOF designs included, each capped
 
 The plants are cut into chunks of ``--chunk`` (:func:`benchmarks.sections.soundness.campaign` with
 ``start``), so the cases are those of one serial run; each chunk writes ``part-k.json`` (tallies
@@ -27,7 +29,7 @@ _xla.configure_program()
 
 
 def _part(args):
-    k, start, count, design_every, out, loop = args
+    k, start, count, design_every, out, loop, design_max_iter, design_seconds = args
     _xla.configure_program()
     import jax
 
@@ -36,7 +38,8 @@ def _part(args):
 
     log = open(Path(out) / f"part-{k}.log", "w", buffering=1)
     t0 = time.perf_counter()
-    res = campaign(count, design_every=design_every, start=start, log=lambda s: print(s, file=log), loop=loop)
+    res = campaign(count, design_every=design_every, start=start, log=lambda s: print(s, file=log), loop=loop,
+                   design_max_iter=design_max_iter, design_seconds=design_seconds)
     res["wall_s"] = time.perf_counter() - t0
     for t in res["tallies"].values():
         t["covered"] = sorted(t["covered"])
@@ -54,6 +57,7 @@ def merge(parts):
                      "false": sum(t["false"] for t in ts), "max_norm_ratio": max((t["max_norm_ratio"] for t in ts), default=0.0),
                      "max_sim_ratio": max((t["max_sim_ratio"] for t in ts), default=0.0), "wall_s": sum(t["wall_s"] for t in ts),
                      "fine_dt": sum(t.get("fine_dt", 0) for t in ts), "errors": sum(t.get("errors", 0) for t in ts),
+                     "timed_out": sum(t.get("timed_out", 0) for t in ts),
                      "covered": sorted(set().union(*(t["covered"] for t in ts)))}
         out[kind]["line"] = line(out[kind], kind) + f"; covered {', '.join(out[kind]['covered'])}"
     out["false_cases"] = [f for p in parts for f in p["false_cases"]]
@@ -117,6 +121,10 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=Path("campaign"))
     ap.add_argument("--loop", action="store_true",
                     help="plants with a delay in the loop (delayed measurement / delayed input, n up to 6)")
+    ap.add_argument("--design-max-iter", type=int, default=10, help="descent iterations of each design")
+    ap.add_argument("--design-seconds", type=float, default=None,
+                    help="wall-time allowance of each design, checked at its progress reports (a design stopped "
+                         "there counts as tried, not certified, and is tallied as stopped)")
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     bounds = list(range(0, a.count, a.chunk)) + [a.count]
@@ -126,7 +134,8 @@ def main(argv=None):
         if f.exists():
             parts.append(json.loads(f.read_text()))
         else:
-            jobs.append((k, bounds[k], bounds[k + 1] - bounds[k], a.design_every, str(a.out), a.loop))
+            jobs.append((k, bounds[k], bounds[k + 1] - bounds[k], a.design_every, str(a.out), a.loop,
+                         a.design_max_iter, a.design_seconds))
     t0 = time.perf_counter()
     new, hangs = _run_chunks(jobs, max(1, a.workers), a.out, a.stall)
     hangs_file = a.out / "hangs.json"

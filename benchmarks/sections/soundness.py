@@ -296,17 +296,19 @@ def _dof_controller(F, rng, nc: int = 1):
 
 
 def campaign(count: int, seed: int = 0, design_every: int = 5, design_count: int | None = None, log=None,
-             start: int = 0, loop: bool = False) -> dict:
+             start: int = 0, loop: bool = False, design_max_iter: int = 10, design_seconds: float | None = None) -> dict:
     """Run ``count`` fixed-gain cases, plants ``start … start + count − 1`` (and designs on every
     ``design_every``-th plant, at most ``design_count``); returns the tallies per kind (``fixed``,
     ``design``) and the false cases. Disjoint ``start`` ranges split one campaign over processes
     (``tools/soundness_campaign.py``) with the same cases as one run. ``loop``: plants with a delay in the loop
     (:func:`random_plant`; a delayed measurement and a delayed input alternate in pairs, n ≤ 6 for SOF, ≤ 5 for
-    DOF so that the augmented loop fits the padding)."""
+    DOF so that the augmented loop fits the padding). ``design_max_iter`` caps each design's descent iterations,
+    ``design_seconds`` its wall time (checked at each progress report of the design: a design stopped there counts
+    as tried and not certified, and is tallied in ``timed_out``)."""
     from jaxdelay.lmi.analysis import analyze
 
     tallies = {k: {"tried": 0, "certified": 0, "false": 0, "max_norm_ratio": 0.0, "max_sim_ratio": 0.0, "wall_s": 0.0,
-                   "covered": set(), "fine_dt": 0, "errors": 0} for k in ("fixed", "design")}
+                   "covered": set(), "fine_dt": 0, "errors": 0, "timed_out": 0} for k in ("fixed", "design")}
     falses, errors = [], []
     designs = 0
     for i in range(start, start + count):
@@ -332,8 +334,12 @@ def campaign(count: int, seed: int = 0, design_every: int = 5, design_count: int
             dcond = conds[(k // 2) % len(conds)]                # designs cycle through the families too
             dynamics = dof and k % 4 in (1, 2)                  # and some DOF designs use their dynamics
             t0 = time.perf_counter()
-            dr = _guarded(lambda: _design(system, h, d, dof, getattr(r, "certificate", None), dcond, dynamics),
+            dr = _guarded(lambda: _design(system, h, d, dof, getattr(r, "certificate", None), dcond, dynamics,
+                                          design_max_iter, design_seconds),
                           tallies["design"], errors, (i, desc, "design", dcond.name, h, d, dynamics))
+            if dr is _TIMED_OUT:
+                tallies["design"]["timed_out"] += 1
+                dr = None
             _tally(tallies["design"], system, dr.certificate if dr is not None and dr.certified else None,
                    f"{dcond.name}/{'dof' if dof else 'sof'}{'+dynamics' if dynamics else ''}", falses,
                    (i, desc, "design", dcond.name, h, d), time.perf_counter() - t0)
@@ -353,21 +359,38 @@ def _guarded(fn, t, errors, where):
         return None
 
 
-def _design(system, h, d, dof, warm, condition, dynamics=False):
+class _TimeUp(Exception):
+    """Raised from a design's progress callback once its time allowance is spent."""
+
+
+_TIMED_OUT = object()  # what _design returns for a design stopped by its time allowance
+
+
+def _design(system, h, d, dof, warm, condition, dynamics=False, max_iter: int = 10, seconds: float | None = None):
     """A design under ``condition``, warm-started from the fixed-gain certificate (without the
     random start search) when that one is of the same condition, to keep it cheap; DOF designs
-    with ``dynamics`` also run the dynamics-started design."""
+    with ``dynamics`` also run the dynamics-started design. With ``seconds``, the design is stopped at
+    its first progress report after that time (``_TIMED_OUT``: no certificate is taken from it)."""
     from jaxdelay.errors import InputError
     from jaxdelay.synthesis import design
 
-    kw = {"controller": "dof" if dof else "sof", "nc": 1 if dof else None, "starts": 1, "max_iter": 10,
+    kw = {"controller": "dof" if dof else "sof", "nc": 1 if dof else None, "starts": 1, "max_iter": int(max_iter),
           "condition": condition, "dynamics": bool(dynamics and dof)}  # design() refuses dynamics for SOF
     if warm is not None and warm.condition == condition.name:
         kw.update(warm_start=warm, explore=False)
+    if seconds is not None:
+        end = time.perf_counter() + float(seconds)
+
+        def progress(_):
+            if time.perf_counter() > end:
+                raise _TimeUp
+        kw["progress"] = progress
     try:
         return design(system, h, d, **kw)
     except InputError:
         return None
+    except _TimeUp:
+        return _TIMED_OUT
 
 
 def _tally(t, system, cert, label, falses, where, wall):
@@ -396,7 +419,8 @@ def _fastest_mode(system, cert) -> float:
 
 def line(t, kind) -> str:
     return (f"{kind}: tried {t['tried']}, certified {t['certified']}, false {t['false']}, "
-            + (f"errors {t['errors']}, " if t.get("errors") else "") + "max norm/γ "
+            + (f"errors {t['errors']}, " if t.get("errors") else "")
+            + (f"stopped at the time allowance {t['timed_out']}, " if t.get("timed_out") else "") + "max norm/γ "
             f"{t['max_norm_ratio']:.4g}, max sim/γ {t['max_sim_ratio']:.4g}"
             + (f" ({t['fine_dt']} simulated again at a finer step: stiff)" if t.get("fine_dt") else "") + f", {t['wall_s']:.1f} s")
 
