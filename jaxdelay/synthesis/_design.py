@@ -22,7 +22,7 @@ from ..errors import InputError
 from ..problem import Problem
 from ..types import SolveCount
 from ._condition_descent import design_under_condition
-from ._dof import _design_dof
+from ._dof import _design_dof, _structured_dynamics_started
 from ._monotone_h import no_worse_than_warm_start
 from ._options import DesignOptions
 from ._paper import design_paper
@@ -58,15 +58,13 @@ def _structured_options(problem: Problem, opts: DesignOptions) -> DesignOptions:
     if opts.method == "paper":
         raise InputError(f"{st!r}: Algorithm 1 optimises every entry of F̄; use the default method (descent in θ)",
                          field="structure")
-    if opts.dynamics is True:
-        raise InputError(f"{st!r}: the dynamics-started (norm) design optimises every entry of F̄; use Descent",
-                         field="structure")
     cert = getattr(opts.warm_start, "certificate", opts.warm_start)
     if isinstance(cert, Certificate):
         why = st.violation_of(cert.controller)
         if why:
             raise InputError(f"the warm start is not of the structure {st!r}: {why}", field="warm_start")
-    return opts.with_(structure=st, dynamics=False)
+    # a structure's dynamics-started design (the norm design in θ) runs when asked for (NormDesign, dynamics=True)
+    return opts.with_(structure=st, dynamics=opts.dynamics is True)
 
 
 def _stamp_structure(problem: Problem, r: DesignResult) -> DesignResult:
@@ -101,9 +99,12 @@ def _route(problem: Problem, opts: DesignOptions) -> DesignResult:
     count = SolveCount()  # every SDP of this design, whichever stage ran it
     if problem.is_dof and opts.structure is not None:
         # structured DOF (PI, PID, masked, decentralized): the descent in θ on the augmented plant from structured
-        # screened starts (the SOF embedding and the norm design are not of the structure)
-        r = _design_sof(system, augment(system, int(nc)), True, h_max, d, gamma, opts, count,
+        # screened starts (the SOF embedding is not of the structure); asked for, the norm design in θ beside it
+        plant = augment(system, int(nc))
+        r = _design_sof(system, plant, True, h_max, d, gamma, opts, count,
                         warm_F=_warm_gain(opts.warm_start, True, int(nc)))
+        if opts.dynamics is True and opts.explore and (gamma is None or not (r.certified and r.gamma <= gamma)):
+            r = _structured_dynamics_started(system, plant, r, h_max, d, int(nc), gamma, opts, count)
     elif problem.is_dof:
         r = _design_dof(system, h_max, d, int(nc), gamma, opts, count)
     else:

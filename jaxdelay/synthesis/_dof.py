@@ -118,13 +118,35 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOp
     """The second DOF design: the norm-optimal controller of order nc (:mod:`._norm_design`, started from
     the SOF design's gain among others), certified by a balanced fixed-controller SDP, then the descent
     from that certificate. Returns the better of it and ``r`` (the SOF-started design), with both γ."""
-    from ._norm_design import certify_controller, norm_design
-
     statics = [sof.certificate.gain()] if sof.certificate is not None else None
     # the small-gain objective (time-varying delays) from the SOF's certified level: the constant-delay norms'
     # minimiser is a controller no any-rate certificate covers (Example 3, n_c = 4)
     level = sof.gamma if sof.certified and sof.gamma is not None and math.isfinite(sof.gamma) else None
-    nd = norm_design(system, h_max, nc, static_gains=statics, seed=opts.seed, small_gain=level, progress=opts.progress)
+    return _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count,
+                             {"static_gains": statics, "small_gain": level})
+
+
+def _structured_dynamics_started(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions, count):
+    """The dynamics-started design of a structured DOF controller (PI, PID, Masked, Decentralized with local
+    dynamics): the norm design in θ of F̄(θ) (:func:`._norm_design.norm_design` with ``structure``), started
+    from the structured descent's controller ``r`` among the structured screen's gains, certified in the
+    controller's own coordinates, then the descent in θ from that certificate. Returns the better of it and
+    ``r``, with both γ (``screen_started_gamma``, ``dynamics_started_gamma``)."""
+    cond = condition_name(True, d is not None)
+    r.extra["screen_started_gamma"] = r.gamma if r.certified else None
+    starts = [r.certificate.gain()] if r.certificate is not None else []
+    level = r.gamma if r.certified and r.gamma is not None and math.isfinite(r.gamma) else None
+    return _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count,
+                             {"static_gains": (), "starts": starts, "small_gain": level, "structure": opts.structure})
+
+
+def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions, cond, count, nd_kw):
+    """The norm design (keywords ``nd_kw``), its controller certified (continued in h_max where it does not
+    certify at h_max), the descent from that certificate; the better of it and ``r``."""
+    from ._norm_design import certify_controller, norm_design
+
+    st = opts.structure
+    nd = norm_design(system, h_max, nc, seed=opts.seed, progress=opts.progress, **nd_kw)
     r.extra["norm_design"] = {"norm_lower_bound": nd.norm, "origin": nd.origin, "stable": nd.stable,
                               "evaluations": nd.evaluations, "wall_time": nd.wall_time, "margin": nd.margin}
     r.extra["dynamics_started_gamma"] = None
@@ -132,7 +154,7 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOp
                                                                        opts.gain_bound_kind):
         r.notes.append("dynamics-started design: the norm design gave no admissible controller")
         return r
-    cert, _, ns, why = certify_controller(system, nd.controller, h_max, d, cond, lower_bound=nd.norm)
+    cert, _, ns, why = certify_controller(system, nd.controller, h_max, d, cond, lower_bound=nd.norm, structure=st)
     count += ns
     if cert is None:
         r2 = _continued_in_h(system, nd.controller, h_max, d, nc, cond, opts, count, r.extra, nd.norm)
@@ -171,7 +193,7 @@ def _continued_in_h(system, controller, h_max, d, nc, cond, opts: DesignOptions,
     from ..types import Controller
     from ._norm_design import certify_controller
 
-    h, cert = _certified_at_a_fraction(system, controller, h_max, d, cond, count, norm)
+    h, cert = _certified_at_a_fraction(system, controller, h_max, d, cond, count, norm, opts.structure)
     if cert is None:
         return None
     warm, step = cert, (h_max - h) / H_STEPS
@@ -182,7 +204,7 @@ def _continued_in_h(system, controller, h_max, d, nc, cond, opts: DesignOptions,
             break
         nxt = min(h + step, h_max)
         last = Controller.coerce(warm.controller, system.m, system.p)
-        c, _, ns, _ = certify_controller(system, last, nxt, d, cond, lower_bound=warm.gamma)
+        c, _, ns, _ = certify_controller(system, last, nxt, d, cond, lower_bound=warm.gamma, structure=opts.structure)
         count += ns
         if c is None:
             step /= 2
@@ -205,13 +227,14 @@ def _continued_in_h(system, controller, h_max, d, nc, cond, opts: DesignOptions,
 
 
 
-def _certified_at_a_fraction(system, controller, h_max, d, cond, count, norm=None):
+def _certified_at_a_fraction(system, controller, h_max, d, cond, count, norm=None, structure=None):
     """(h, certificate) of ``controller`` by the fixed-controller SDP at the first of h = h_max/2, h_max/4,
     … h_max/32 that certifies, or (None, None); its SDPs are added to ``count``."""
     from ._norm_design import certify_controller
 
     for k in (2, 4, 8, 16, 32):
-        cert, _, ns, _ = certify_controller(system, controller, h_max / k, d, cond, lower_bound=norm)
+        cert, _, ns, _ = certify_controller(system, controller, h_max / k, d, cond, lower_bound=norm,
+                                            structure=structure)
         count += ns
         if cert is not None:
             return h_max / k, cert

@@ -22,6 +22,11 @@ certified for *time-varying* delays: a damping floor (every loop shifted by σ, 
 diagonal scaling optimised with the controller (:func:`_small_gain`), instead of the constant-delay
 norms, whose minimiser the any-rate certificates need not cover. The reported ``norm`` is always the
 constant-delay norm of the controller found (a lower bound).
+
+With a controller structure (:mod:`jaxdelay.structures`: Masked, Decentralized, PI, PID) the variables are θ of
+F̄(θ) = F̄₀ + Σ θ_i E_i (:class:`_InTheta`: the objective and its gradient by the chain rule, ∇_θ f = Nᵀ ∇f for
+vec F̄ = N θ + f₀), and every start is a gain of the structure (the structured screen's, and the usual starts
+projected onto it), so every controller returned is of the structure, its fixed entries exact.
 """
 from __future__ import annotations
 
@@ -311,6 +316,59 @@ class _Objective:
         return bool(float(self._abscissa(np.asarray(x, float))) < 0)
 
 
+class _InTheta:
+    """An :class:`_Objective` seen in θ of a structure's F̄(θ) = F̄₀ + Σ θ_i E_i (``x`` = [θ, log τ]).
+
+    The point handed to the objective is [vec F̄(θ), log τ] (row-major vec, as the objective reshapes it);
+    gradients are mapped back by the chain rule, ∇_θ = Nᵀ ∇_vec F̄. ``margin`` and ``gh`` are the wrapped
+    objective's (set through this object, as :func:`norm_design` does)."""
+
+    def __init__(self, obj: _Objective, structure):
+        self.obj, self.structure = obj, structure
+        self.N = np.asarray(structure.basis, float).reshape(structure.n_params, -1).T  # (m·p, k)
+        self.f0 = np.asarray(structure.F0, float).ravel()
+        self.k = structure.n_params
+
+    def __getattr__(self, name):  # robust, delays, check, shape, size, n, count: the objective's
+        obj = self.__dict__.get("obj")
+        if obj is None:
+            raise AttributeError(name)
+        return getattr(obj, name)
+
+    def __setattr__(self, name, value):
+        if name in ("margin", "gh"):
+            setattr(self.obj, name, value)
+        else:
+            object.__setattr__(self, name, value)
+
+    def lift(self, x):
+        """[vec F̄(θ), log τ] of x = [θ, log τ]."""
+        x = np.asarray(x, float)
+        return np.concatenate([self.N @ x[: self.k] + self.f0, x[self.k:]])
+
+    def _back(self, g):
+        g = np.asarray(g, float)
+        return np.concatenate([g[..., : self.obj.size] @ self.N, g[..., self.obj.size:]], axis=-1)
+
+    def __call__(self, x):
+        f, g = self.obj(self.lift(x))
+        return (f, np.full(np.shape(x), np.nan)) if not math.isfinite(f) else (f, self._back(g))
+
+    def bundle(self, x, delta: float):
+        G = self.obj.bundle(self.lift(x), delta)
+        return self._back(G) if len(G) else np.zeros((0, np.size(x)))
+
+    def fine_norm(self, x) -> float:
+        return self.obj.fine_norm(self.lift(x))
+
+    def stable(self, x) -> bool:
+        return self.obj.stable(self.lift(x))
+
+    def gain(self, x) -> np.ndarray:
+        """F̄(θ) of x (exactly of the structure: its fixed entries are F̄₀'s)."""
+        return self.structure.gain(np.asarray(x, float)[: self.k])
+
+
 def _wolfe(fun, x, f0, g0, d, c1=1e-4, c2=0.9, max_steps=30):
     """Weak Wolfe line search by bracketing and bisection (Lewis and Overton 2013, Sec. 4.2).
 
@@ -527,7 +585,7 @@ def plant_margin(system: System) -> float:
 
 def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, starts=None, n_delays: int = N_DELAYS,
                 max_iter: int = MAX_ITER, restarts: int = RESTARTS, seed: int = 0, margin=None,
-                small_gain=None, progress=None) -> NormDesignResult:
+                small_gain=None, progress=None, structure=None) -> NormDesignResult:
     """The DOF controller of order nc (nc = 0: a static gain) minimising the largest constant-delay
     H∞ norm over the vertices and ``n_delays`` delays in [0, h_max] (non-smooth BFGS, see the module).
 
@@ -549,22 +607,36 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
         no certificate of Corollary 2 from the fixed-controller SDPs at h_max, h_max/2, /4 or /8.
     progress : None, or a callable receiving a dict (``iteration``: evaluations so far, ``phase``: what ran
         and the value reached, marked as not certified) after each BFGS run.
+    structure : None, or a :class:`~jaxdelay.structures.ControllerStructure` of order nc (bound here to the
+        plant if it is not): the minimisation is over θ of F̄(θ) = F̄₀ + Σ θ_i E_i, from starts of the structure
+        (``starts`` and the usual starts projected onto it, and the structured screen's best gains), so the
+        controller returned is of the structure.
 
     Returns
     -------
     :class:`NormDesignResult`, a lower-bound-grade result: ``norm`` bounds from below any γ a
     certificate can give the controller; the controller is not certified. Needs JAX float64.
+
+    Raises
+    ------
+    InputError
+        A structure whose kind or order is not that of ``nc`` (field ``structure``).
     """
     t0 = time.perf_counter()
     nc = int(nc)
     margin = plant_margin(system) if margin is None else float(margin)
     robust = small_gain is not None and math.isfinite(small_gain) and small_gain > 0
-    obj = _Objective(augment(system, nc) if nc else system, h_max, 1 if robust else n_delays, N_CHECK, margin, robust)
+    st = _bound_structure(structure, system, nc)
+    plant = augment(system, nc) if nc else system
+    obj = _Objective(plant, h_max, 1 if robust else n_delays, N_CHECK, margin, robust)
     if robust:
         obj.gh = float(small_gain) * float(h_max)
     if static_gains is None:
         static_gains = _static_starts(system, h_max, seed)
     cands = _candidates(system, nc, list(static_gains), starts, seed)
+    if st is not None:  # the search in θ, from starts of the structure
+        cands = _structured_candidates(plant, h_max, st, cands, seed)
+        obj = _InTheta(obj, st)
     if robust:  # the scaling τ = 1 to start
         cands = [(o, np.concatenate([np.ravel(F), np.zeros(obj.n)])) for o, F in cands]
     rows, scored = _screen_starts(obj, cands)
@@ -592,8 +664,9 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
         pre.append("small-gain objective: (level γ̂, value) " + ", ".join(f"({a:.4g}, {b:.4g})" for a, b in levels)
                    + "; a value below its level is a small-gain bound (not verified)")
     kind = "dof" if nc else "sof"
+    gain = (lambda x: np.ravel(x)[: obj.size].reshape(obj.shape)) if st is None else obj.gain
     if best is None:
-        Fbar = np.ravel(cands[0][1])[: obj.size].reshape(obj.shape) if cands else np.zeros(obj.shape)
+        Fbar = gain(cands[0][1]) if cands else (np.zeros(obj.shape) if st is None else st.F0)
         return NormDesignResult(Controller.from_Fbar(Fbar, system.m, system.p, kind), math.inf, nc, float(h_max), False,
                                 obj.delays, rows, obj.count, time.perf_counter() - t0, "none",
                                 ["no starting controller gives stable frozen loops at every delay of the grid"])
@@ -602,7 +675,7 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
     f = obj.fine_norm(x) if (obj.margin or robust) else max(f, obj.fine_norm(x))  # only the real loops' norm bounds
     notes = pre + ([] if stable else
                    ["a frozen loop on the fine delay grid is not stable: the norm is not a valid bound"])
-    ctrl = Controller.from_Fbar(x[: obj.size].reshape(obj.shape), system.m, system.p, kind)
+    ctrl = Controller.from_Fbar(gain(x), system.m, system.p, kind)
     return NormDesignResult(ctrl, f, nc, float(h_max), stable, obj.delays, rows, obj.count, time.perf_counter() - t0,
                             origin, notes, obj.margin)
 
@@ -630,6 +703,34 @@ def _candidates(system: System, nc: int, static_gains: list, starts, seed: int):
     if nc:
         return cands + starting_controllers(system, nc, static_gains, seed=seed)
     return cands + [(f"static gain {i + 1}", np.asarray(F, float)) for i, F in enumerate(static_gains)]
+
+
+def _bound_structure(structure, system: System, nc: int):
+    """The structure bound to the plant (None stays None), checked against the order ``nc``."""
+    if structure is None:
+        return None
+    from ..errors import InputError
+
+    st = structure if structure.bound else structure.bind(system)
+    if (st.m, st.p) != (system.m, system.p) or st.nc != nc or st.kind.is_dof != bool(nc):
+        raise InputError(f"the structure {st!r} (order {st.nc}, m = {st.m}, p = {st.p}) does not fit a norm design of "
+                         f"order {nc} for m = {system.m}, p = {system.p}", field="structure")
+    return st
+
+
+STRUCTURED_SCREEN_KEEP = 3  # the structured screen's best gains added to the starts
+
+
+def _structured_candidates(plant: System, h_max: float, st, cands, seed: int):
+    """(origin, θ) starts of the structure ``st``: each F̄ start projected onto it (fixed entries at their
+    values), then the structured screen's best gains (:func:`jaxdelay.synthesis._start.search_start`)."""
+    from ._start import search_start
+
+    out = [(o if st.violation(F) is None else o + ", projected onto the structure", st.params(st.project(F)))
+           for o, F in ((o, np.reshape(F, st.shape)) for o, F in cands if np.size(F) == st.mask.size)]
+    for k, (lb, F) in enumerate(search_start(plant, h_max, keep=STRUCTURED_SCREEN_KEEP, seed=seed, structure=st)):
+        out.append((f"structured screen {k + 1} (lower bound {lb:.4g})", st.params(F)))
+    return out
 
 
 def _screen_starts(obj: _Objective, cands):
@@ -675,7 +776,8 @@ def balance_controller(controller: Controller) -> tuple[Controller, np.ndarray]:
 MARGIN_TARGETS = (1.25, 2.0, 4.0)  # the fixed γ of the margin-SDP fallback, in units of the norm lower bound
 
 
-def certify_controller(system: System, controller: Controller, h_max: float, d, condition, *, lower_bound=None):
+def certify_controller(system: System, controller: Controller, h_max: float, d, condition, *, lower_bound=None,
+                       structure=None):
     """Smallest certified γ for a fixed DOF controller, made robust to its scaling and to one solver.
 
     The controller is first put in balanced coordinates (:func:`balance_controller`); the fixed-gain
@@ -689,12 +791,17 @@ def certify_controller(system: System, controller: Controller, h_max: float, d, 
     strictly feasible interior that the exact verifier can accept.
     Returns (certificate or None, balanced controller, the :class:`~jaxdelay.types.SolveCount` of
     its SDPs, reasons).
+
+    With a ``structure`` that fixes some entries (PI: B_c = I, A_c = 0) the controller keeps its own
+    coordinates: a change of controller state would move the fixed entries. Only the SDP's coordinates
+    are balanced then.
     """
     from ..certificate import dof_controller
     from ..lmi import DESIGN_CHAIN
     from ..lmi.analysis import balancing_transform, lyapunov_guess, solve_fixed_gain
 
-    ctrl, _ = balance_controller(controller)
+    keep = structure is not None and not structure.unstructured
+    ctrl = controller if keep else balance_controller(controller)[0]
     plant = ctrl.plant(system)
     P0 = lyapunov_guess(plant, ctrl.Fbar)
     tries = [balancing_transform(P0)] if P0 is not None else []
