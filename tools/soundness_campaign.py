@@ -3,7 +3,9 @@
     python tools/soundness_campaign.py --count 1000 --workers 2 --design-every 9 --out campaign/
     python tools/soundness_campaign.py --loop --count 40 --workers 1 --design-every 5 --out campaign-loop/
     python tools/soundness_campaign.py --loop --count 12 --workers 1 --design-every 1 --design-max-iter 4 \
-        --design-seconds 120 --out campaign-loop-dof/      # DOF designs included, each capped
+        --design-seconds 60 --out campaign-loop-dof/      # DOF designs included, each capped
+    python tools/soundness_campaign.py --loop --first 10 --count 8 --workers 1 --design-every 1 --designs dof \
+        --design-max-iter 4 --design-seconds 100 --out campaign-loop-dof2/   # designs on DOF plants only
 
 The plants are cut into chunks of ``--chunk`` (:func:`benchmarks.sections.soundness.campaign` with
 ``start``), so the cases are those of one serial run; each chunk writes ``part-k.json`` (tallies
@@ -29,7 +31,7 @@ _xla.configure_program()
 
 
 def _part(args):
-    k, start, count, design_every, out, loop, design_max_iter, design_seconds = args
+    k, start, count, design_every, out, loop, design_max_iter, design_seconds, design_kinds = args
     _xla.configure_program()
     import jax
 
@@ -39,7 +41,7 @@ def _part(args):
     log = open(Path(out) / f"part-{k}.log", "w", buffering=1)
     t0 = time.perf_counter()
     res = campaign(count, design_every=design_every, start=start, log=lambda s: print(s, file=log), loop=loop,
-                   design_max_iter=design_max_iter, design_seconds=design_seconds)
+                   design_max_iter=design_max_iter, design_seconds=design_seconds, design_kinds=design_kinds)
     res["wall_s"] = time.perf_counter() - t0
     for t in res["tallies"].values():
         t["covered"] = sorted(t["covered"])
@@ -125,9 +127,11 @@ def main(argv=None):
     ap.add_argument("--design-seconds", type=float, default=None,
                     help="wall-time allowance of each design, checked at its progress reports (a design stopped "
                          "there counts as tried, not certified, and is tallied as stopped)")
+    ap.add_argument("--designs", choices=("all", "dof"), default="all", help="dof: designs on the DOF plants only")
+    ap.add_argument("--first", type=int, default=0, help="the first plant (plants first … first + count − 1)")
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
-    bounds = list(range(0, a.count, a.chunk)) + [a.count]
+    bounds = list(range(a.first, a.first + a.count, a.chunk)) + [a.first + a.count]
     jobs, parts = [], []
     for k in range(len(bounds) - 1):
         f = a.out / f"part-{k}.json"
@@ -135,7 +139,7 @@ def main(argv=None):
             parts.append(json.loads(f.read_text()))
         else:
             jobs.append((k, bounds[k], bounds[k + 1] - bounds[k], a.design_every, str(a.out), a.loop,
-                         a.design_max_iter, a.design_seconds))
+                         a.design_max_iter, a.design_seconds, a.designs))
     t0 = time.perf_counter()
     new, hangs = _run_chunks(jobs, max(1, a.workers), a.out, a.stall)
     hangs_file = a.out / "hangs.json"

@@ -296,7 +296,8 @@ def _dof_controller(F, rng, nc: int = 1):
 
 
 def campaign(count: int, seed: int = 0, design_every: int = 5, design_count: int | None = None, log=None,
-             start: int = 0, loop: bool = False, design_max_iter: int = 10, design_seconds: float | None = None) -> dict:
+             start: int = 0, loop: bool = False, design_max_iter: int = 10, design_seconds: float | None = None,
+             design_kinds: str = "all") -> dict:
     """Run ``count`` fixed-gain cases, plants ``start … start + count − 1`` (and designs on every
     ``design_every``-th plant, at most ``design_count``); returns the tallies per kind (``fixed``,
     ``design``) and the false cases. Disjoint ``start`` ranges split one campaign over processes
@@ -304,7 +305,8 @@ def campaign(count: int, seed: int = 0, design_every: int = 5, design_count: int
     (:func:`random_plant`; a delayed measurement and a delayed input alternate in pairs, n ≤ 6 for SOF, ≤ 5 for
     DOF so that the augmented loop fits the padding). ``design_max_iter`` caps each design's descent iterations,
     ``design_seconds`` its wall time (checked at each progress report of the design: a design stopped there counts
-    as tried and not certified, and is tallied in ``timed_out``)."""
+    as tried and not certified, and is tallied in ``timed_out``); ``design_kinds="dof"`` designs on the DOF plants
+    only."""
     from jaxdelay.lmi.analysis import analyze
 
     tallies = {k: {"tried": 0, "certified": 0, "false": 0, "max_norm_ratio": 0.0, "max_sim_ratio": 0.0, "wall_s": 0.0,
@@ -328,7 +330,8 @@ def campaign(count: int, seed: int = 0, design_every: int = 5, design_count: int
                      (i, desc, "fixed", cond.name, h, d))
         _tally(tallies["fixed"], system, getattr(r, "certificate", None), f"{cond.name}/{'dof' if dof else 'sof'}", falses,
                (i, desc, "fixed", cond.name, h, d), time.perf_counter() - t0)
-        if design_every and i % design_every == 0 and (design_count is None or designs < design_count):
+        if design_every and i % design_every == 0 and (design_count is None or designs < design_count) and \
+                (design_kinds != "dof" or dof):
             designs += 1
             k = i // max(design_every, 1)                       # the k-th design of the whole campaign
             dcond = conds[(k // 2) % len(conds)]                # designs cycle through the families too
