@@ -33,3 +33,14 @@ def test_structured_sweep_keeps_the_structure(tmp_path):
     for data in certs:
         cert = from_dict(data, "column")
         assert cert.gain()[0, 1] == 0.0 and jd.verify(system, cert).certified
+        assert data["structure"]["kind"] == "masked"   # a neighbour's controller analysed here keeps it too
+
+
+def test_a_spec_names_a_built_in_example_and_its_structure():
+    from pathlib import Path
+
+    from jaxdelay.sweep import load_spec
+
+    spec = load_spec(Path(__file__).resolve().parents[1] / "sweeps" / "pi_input_delay.toml")
+    assert spec.system.n == 1 and spec.nc == 1
+    assert spec.design_at(None)["structure"]["kind"] == "pi"

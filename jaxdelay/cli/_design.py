@@ -49,7 +49,8 @@ def _progress(enabled: bool):
 @click.option("--dynamics/--no-dynamics", default=None,
               help="DOF: the dynamics-started design (a controller of order nc minimising the small-gain norm of "
                    "the time-varying delay, certified, then the descent) runs beside the SOF-started design by default and the better certified result is kept, both γ "
-                   "reported; --dynamics is that default by name, --no-dynamics the SOF-started design only.")
+                   "reported; --dynamics is that default by name, --no-dynamics the SOF-started design only. With --structure "
+                   "(PI, PID, masked, decentralized with states) it runs in θ of F̄(θ) when asked for (--dynamics).")
 @click.option("--warm-start", "warm_start", default=None, metavar="CERT",
               help="A certificate file whose controller starts the design. One certified for a larger delay class "
                    "(its h_max ≥ --hmax, its d ≥ --d or any rate) also bounds the result: the design never ends above "
@@ -73,11 +74,11 @@ def command(system, h_max, d, controller, nc, gamma, largest_hmax, method, max_i
     sys_ = load_system(system)
     st = None
     if structure is not None:
-        st, controller, nc = _structure(sys_, structure, controller, nc, objective, max_iter)
+        st, controller, nc = _structure(sys_, structure, controller, nc, max_iter)
     else:
         nc = _order(sys_, controller, nc, max_iter)
     if objective == "norm":
-        return _norm_command(sys_, h_max, controller, nc, out, as_json)
+        return _norm_command(sys_, h_max, controller, nc, out, as_json, st)
     warm = {} if warm_start is None else {"warm_start": _warm_start(sys_, system, warm_start, largest_hmax, method)}
     kw = _problem(controller, nc, d, condition, dynamics, d_min=d_min, method=method, max_iter=max_iter, gain_bound=gain_bound,
                   gain_bound_kind=gain_bound_kind, decay=decay, progress=_progress(not quiet), **warm)
@@ -118,16 +119,13 @@ def _warm_start(sys_, system, path, largest_hmax, method):
     return cert
 
 
-def _structure(sys_, path, controller, nc, objective, max_iter):
+def _structure(sys_, path, controller, nc, max_iter):
     """(structure, controller kind, order) of ``--structure FILE``, checked against SYSTEM and the other flags."""
     from ..errors import InputError
     from ..structures import load_structure
 
     if nc is not None or controller != "sof":
         raise InputError("the structure file names the controller kind and order: drop --controller / --nc",
-                         field="--structure")
-    if objective != "certified":
-        raise InputError("--objective norm optimises every entry of the gain; it does not take a structure",
                          field="--structure")
     if max_iter is not None and max_iter < 1:
         raise InputError(f"must be >= 1, got {max_iter}", field="--max-iter")
@@ -216,7 +214,9 @@ def _record_text(r, nc) -> str:
     if "dynamics_started_gamma" in r.extra:
         fmt = lambda g: "none" if g is None else f"{g:.6g}"
         nd = r.extra.get("norm_design") or {}
-        text += (f"\n  DOF starts: SOF-started γ = {fmt(r.extra.get('sof_started_gamma'))}, dynamics-started γ = "
+        first = ("screen-started (in θ)", "screen_started_gamma") if "screen_started_gamma" in r.extra else \
+            ("SOF-started", "sof_started_gamma")
+        text += (f"\n  DOF starts: {first[0]} γ = {fmt(r.extra.get(first[1]))}, dynamics-started γ = "
                  f"{fmt(r.extra.get('dynamics_started_gamma'))} (norm-design lower bound {fmt(nd.get('norm_lower_bound'))}); "
                  f"collapsed to SOF: {'yes' if r.collapsed_to_sof else 'no'}, order nc = {r.controller['nc'] if r.controller else nc}")
     for n in r.notes:
@@ -224,7 +224,7 @@ def _record_text(r, nc) -> str:
     return text
 
 
-def _norm_command(sys_, h_max, controller, nc, out, as_json):
+def _norm_command(sys_, h_max, controller, nc, out, as_json, structure=None):
     """``--objective norm``: the norm-optimal controller of order nc (0 for SOF), a lower-bound-grade result."""
     from ..errors import InputError
     from ..synthesis import norm_design
@@ -233,7 +233,7 @@ def _norm_command(sys_, h_max, controller, nc, out, as_json):
         raise InputError("is required with --objective norm", field="--hmax")
     if out is not None:
         raise InputError("--objective norm certifies nothing, so there is no certificate to write", field="--out")
-    r = norm_design(sys_, h_max, nc if controller == "dof" else 0)
+    r = norm_design(sys_, h_max, nc if controller == "dof" else 0, structure=structure)
     payload = {"certified": False, "gamma": None, "iterations": r.evaluations, "controller": r.controller.to_dict(),
                **r.to_dict()}
     if as_json:

@@ -196,7 +196,10 @@ def _upward(spec, store, ex, offers):
         g, own, side = r.get("gamma_star"), cols[k]["gamma_star"], "up" if b > k else "down"
         if g is not None and (own is None or g < own * (1 - RTOL)) and ((k, side) not in better
                                                                        or g < better[(k, side)][0]):
-            better[(k, side)] = (g, from_dict(r["certificate"]), b)
+            cert = from_dict(r["certificate"])
+            if src.extra.get("structure") is not None:  # the analysed controller keeps its declared structure
+                cert.extra["structure"] = src.extra["structure"]
+            better[(k, side)] = (g, cert, b)
     keys = sorted(k for k, side in better if side == "down")
     des = run_all([(design_column, (spec.system, spec.controller, spec.nc, spec.h_max[k[1]], spec.d[k[0]], [],
                                     better[(k, "down")][1], spec.design_at(spec.d[k[0]]))) for k in keys])

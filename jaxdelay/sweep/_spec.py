@@ -452,7 +452,7 @@ def _spec_system(sysref, base: Path, source: str) -> tuple[str, System]:
         raise InputError("is required: a system file (relative to the spec) or paper:1, paper:2, paper:3", source, "system")
     if not isinstance(sysref, str):
         raise InputError("must be a string: a system file or paper:1, paper:2, paper:3", source, "system")
-    if sysref.startswith("paper:"):
+    if sysref.startswith(("paper:", "example:", "own:")):  # the built-ins (jaxdelay.load_system)
         sys_path = sysref
     else:
         p = Path(sysref)
