@@ -135,9 +135,12 @@ def _structured_dynamics_started(system, plant, r, h_max, d, nc, gamma, opts: De
     cond = condition_name(True, d is not None)
     r.extra["screen_started_gamma"] = r.gamma if r.certified else None
     starts = [r.certificate.gain()] if r.certificate is not None else []
-    level = r.gamma if r.certified and r.gamma is not None and math.isfinite(r.gamma) else None
+    # the constant-delay norms, not the small-gain objective of the unstructured path: a PID's derivative makes the
+    # small-gain test (the delay channel h·ẋ) far more conservative than its certificate (example:pid-input-delay:
+    # 29.9 at the descent's certified PID, γ = 1.23, against 11.9 near the open loop), so its minimiser there was a
+    # controller of norm 10.05; from the descent's controller the constant-delay objective cannot end above it
     return _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count,
-                             {"static_gains": (), "starts": starts, "small_gain": level, "structure": opts.structure})
+                             {"static_gains": (), "starts": starts, "structure": opts.structure})
 
 
 def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions, cond, count, nd_kw):

@@ -598,8 +598,8 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
     starts : further starting F̄ of the augmented plant (list of arrays), tried first.
     n_delays, max_iter, restarts, seed : delay grid size, BFGS iterations per run, restarts, random seed.
     margin : the damping floor σ ≥ 0 of the objective (its loops shifted by σ; default :func:`plant_margin`).
-        When no start has finite shifted norm, or no given start (``starts``) has one while one has a finite
-        unshifted norm, σ = 0 is used (said in ``notes``). The reported ``norm`` is always of the unshifted loops.
+        When no start has finite shifted norm, σ = 0 is used (said in ``notes``). The reported ``norm``
+        is always of the unshifted loops.
     small_gain : None, or a first level γ̂ > 0: minimise instead the H∞ norm of the small-gain system
         (w, q) ↦ (z, γ̂·h_max·ẋ) of the time-varying delay (:func:`_small_gain`; delay-free, so one
         "delay" per vertex), with γ̂ set to the value reached after each of SMALL_GAIN_ROUNDS runs. The
@@ -641,21 +641,10 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
         cands = [(o, np.concatenate([np.ravel(F), np.zeros(obj.n)])) for o, F in cands]
     rows, scored = _screen_starts(obj, cands)
     pre = []
-    given = lambda sc: any(o.startswith("given start") for o, _, _ in sc)  # noqa: E731
     if not scored and margin > 0:
         pre.append(f"no start keeps every root left of −{margin:.3g}: the damping floor was dropped")
         obj.margin = 0.0
         rows, scored = _screen_starts(obj, cands)
-    elif margin > 0 and starts and not given(scored):
-        # every given start (a structured design's certified controller, say: a PI's integrator with a small K_i is
-        # a slow root) was lost to the floor: without the floor, BFGS starts from them and cannot end above them
-        obj.margin = 0.0
-        rows0, scored0 = _screen_starts(obj, cands)
-        if given(scored0):
-            pre.append(f"no given start keeps every root left of −{margin:.3g}: the damping floor was dropped")
-            rows, scored = rows0, scored0
-        else:
-            obj.margin = margin
     best = _optimise(obj, scored, rows, max_iter, restarts, progress)
     levels = []
     if robust and best is not None:
