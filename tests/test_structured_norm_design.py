@@ -38,12 +38,11 @@ def swept_norm(F) -> float:
     A, Ah, B, C = loop_by_hand(F)
     if not float(np.asarray(jd.delay_margin(A, Ah)).reshape(-1)[0]) > H_MAX:
         return np.inf
+    s = 1j * np.concatenate([[0.0], np.logspace(-3, 3, 1500)])[:, None, None]
     peak = 0.0
     for h in np.linspace(0.0, H_MAX, 21):
-        for w in np.concatenate([[0.0], np.logspace(-3, 3, 1500)]):
-            s = 1j * w
-            G = C @ np.linalg.solve(s * np.eye(2) - A - Ah * np.exp(-s * h), B)
-            peak = max(peak, abs(G[0, 0]))
+        G = C @ np.linalg.solve(s * np.eye(2) - A - Ah * np.exp(-s * h), B)   # one 2 × 2 solve per frequency
+        peak = max(peak, float(np.abs(G).max()))
     return peak
 
 

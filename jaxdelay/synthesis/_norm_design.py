@@ -793,19 +793,24 @@ def certify_controller(system: System, controller: Controller, h_max: float, d, 
     its SDPs, reasons).
 
     With a ``structure`` that fixes some entries (PI: B_c = I, A_c = 0) the controller keeps its own
-    coordinates: a change of controller state would move the fixed entries. Only the SDP's coordinates
-    are balanced then.
+    coordinates (a change of controller state would move the fixed entries): the same balancing is made a
+    change of the SDP's coordinates instead, x̄ = diag(I, T) x̃ (for a fixed gain the SDP sees only the closed
+    loop, which the two changes map alike), so the certificate is of the structured controller itself.
     """
     from ..certificate import dof_controller
     from ..lmi import DESIGN_CHAIN
     from ..lmi.analysis import balancing_transform, lyapunov_guess, solve_fixed_gain
 
+    balanced, Tc = balance_controller(controller)
     keep = structure is not None and not structure.unstructured
-    ctrl = controller if keep else balance_controller(controller)[0]
+    ctrl = controller if keep else balanced
     plant = ctrl.plant(system)
-    P0 = lyapunov_guess(plant, ctrl.Fbar)
+    P0 = lyapunov_guess(plant, balanced.Fbar)
     tries = [balancing_transform(P0)] if P0 is not None else []
     tries.append(None)
+    if keep:  # the balanced controller's coordinates, as SDP coordinates of the structured one
+        outer = sla.block_diag(np.eye(system.n), Tc)
+        tries = [outer if T is None else outer @ T for T in tries]
     best, solves, reasons = None, SolveCount(), []
     for T in tries:
         out = solve_fixed_gain(system, plant, ctrl.Fbar, dof_controller(ctrl.Fbar, ctrl.m, ctrl.p), h_max, d, None,
