@@ -138,7 +138,7 @@ def _structured_dynamics_started(system, plant, r, h_max, d, nc, gamma, opts: De
     # the constant-delay norms, not the small-gain objective of the unstructured path: a PID's derivative makes the
     # small-gain test (the delay channel h·ẋ) far more conservative than its certificate (example:pid-input-delay:
     # 29.9 at the descent's certified PID, γ = 1.23, against 11.9 near the open loop), so its minimiser there was a
-    # controller of norm 10.05; from the descent's controller the constant-delay objective cannot end above it
+    # controller of norm 10.05; the descent's controller is a start of the constant-delay objective
     return _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count,
                              {"static_gains": (), "starts": starts, "structure": opts.structure})
 

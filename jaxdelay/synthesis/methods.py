@@ -11,8 +11,9 @@ runs the method. The methods:
   descent), and returns the better certified result with both γ in its record
   (``Descent(dynamics=False)``: the SOF-started design only).
 - :class:`Algorithm1`: the paper's iterative LMI algorithm from F₀ = 0 (Parlakci 2023, Algorithm 1).
-- :class:`NormDesign`: dynamic structures only: what :class:`Descent` does for them by default, asked
-  for by name (an error for a static structure).
+- :class:`NormDesign`: dynamic structures only: what :class:`Descent` does for :class:`~jaxdelay.Dynamic` by
+  default, asked for by name (an error for a static structure); for a structured dynamic controller (PI, PID,
+  Masked, Decentralized with states) the norm design runs in θ of F̄(θ), beside the structured descent.
 
 Wrappers (in the style of Optax's ``chain``) take a method and return one:
 
@@ -124,8 +125,9 @@ class Descent(Method):
         Receives dicts ``iteration, gamma, lambda, phase``.
     dynamics : bool or None
         Dynamic structures: also run the dynamics-started design (None, the default: yes for
-        :class:`~jaxdelay.Dynamic`; False: the SOF-started design only, the behaviour before issue 29;
-        True for a static structure is an error).
+        :class:`~jaxdelay.Dynamic`, no for a structure with fixed entries; False: the SOF-started design only,
+        the behaviour before issue 29; True for a structured dynamic controller: the norm design in θ beside its
+        descent; True for a static structure is an error).
     """
 
     max_iter: int | None = None
@@ -193,7 +195,10 @@ class NormDesign(Method):
     """Dynamic structures: the dynamics-started design beside the SOF-started descent; the better wins.
 
     The same design :class:`Descent` runs for a dynamic structure by default, asked for by name (a
-    static structure is refused, and ``descent.dynamics=False`` is overridden).
+    static structure is refused, and ``descent.dynamics=False`` is overridden). For a structure with fixed
+    entries (PI, PID, Masked with n_c > 0, Decentralized with states) the structured descent runs first and the
+    norm design minimises over θ of F̄(θ) from its controller; the norm-optimal controller is certified in its
+    own coordinates (it stays of the structure), then the descent in θ continues from it.
 
     The fixed-order controller minimising the largest constant-delay H∞ norm over the vertices
     (:func:`jaxdelay.norm_design`, started from the SOF design's gain among others) is certified by a
@@ -230,7 +235,8 @@ class NormDesign(Method):
         Raises
         ------
         InputError
-            A static structure, or one with fixed entries (field ``structure``).
+            A static structure (field ``structure``); a structure with fixed entries under a non-paper condition
+            (field ``structure``).
         """
         if not problem.is_dof:
             raise InputError("NormDesign designs dynamic controllers: use the structure Dynamic(nc)", field="structure")
