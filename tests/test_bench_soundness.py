@@ -101,3 +101,15 @@ def test_fine_simulation_step_follows_the_fastest_mode():
     assert not math.isfinite(S._fine_ratio(cl, vtx, 0.1, None, w0, 0, S.FINE))
     got = S._fine_ratio(cl, vtx, 0.1, None, w0, 0, k)
     assert 0 < got <= (1 / 6000.0) * (1 + 1e-3)
+
+
+@pytest.mark.slow  # the first progress report comes after the start screen (20 s on the loaded 2-core machine)
+def test_a_design_past_its_time_allowance_is_stopped_and_counted_as_such():
+    """``--design-seconds``: the design is stopped at its first progress report after the allowance (here 0 s),
+    no certificate is taken from it, and the campaign tallies it apart from the certified ones."""
+    system, F0, _ = soundness.random_plant(3)
+    cond = soundness.conditions(False, None)[0]
+    assert soundness._design(system, 0.2, None, False, None, cond, max_iter=2, seconds=0.0) is soundness._TIMED_OUT
+    t = {"tried": 0, "certified": 0, "false": 0, "errors": 0, "timed_out": 2, "max_norm_ratio": 0.0,
+         "max_sim_ratio": 0.0, "wall_s": 0.0}
+    assert "stopped at the time allowance 2" in soundness.line(t, "design")
