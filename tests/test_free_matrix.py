@@ -213,3 +213,14 @@ def test_too_large_an_sdp_is_refused_before_it_is_built():
                     Cy=np.ones((1, n)))
     with pytest.raises(InputError, match="free-matrix on this plant is an SDP of .* smaller condition"):
         analyze(s, np.zeros((1, 1)), 0.3, 0.3, condition="free-matrix", d_min=-0.3)
+
+
+def test_the_size_check_takes_a_search_for_the_largest_h_max():
+    """`design --largest-hmax` without --hmax sizes the SDP with h_max None (an internal error once)."""
+    from jaxdelay.lmi._conic import check_sdp_size, data_size
+
+    plant = load_system("paper:2")
+    for d in (None, 0.5):
+        cond = get_condition("free-matrix", d=d)
+        check_sdp_size(plant, cond, None, d)
+        assert data_size(plant, cond, 1.0, d) == data_size(plant, cond, 3.0, d)   # the size ignores h_max's value

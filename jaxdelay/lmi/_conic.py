@@ -227,7 +227,8 @@ def check_sdp_size(plant, condition, h_max, d, source=None, field="condition") -
     """
     if condition.family == "paper":  # the smallest structure: its size grows with n only (free-matrix's as 36n²)
         return
-    size, orders = data_size(plant, condition, h_max, d)
+    # the block orders do not depend on the delay bound's value (None: a search for the largest one)
+    size, orders = data_size(plant, condition, 1.0 if h_max is None else h_max, d)
     need = (size + 1) * sum(k * k for k in orders) * 8
     have = _limits.physical_memory()
     if have is not None and need > have:
