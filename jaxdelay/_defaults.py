@@ -15,3 +15,15 @@ ANALYSIS_MAX_H_RTOL = 1e-3
 DESIGN_MAX_H_RTOL = 1e-2
 """design_max_h (``design --largest-hmax``): the same for a design, whose probes are whole designs (tens of
 SDPs each), so the bracket is ten times wider; the result says which width it reached."""
+
+SDP_CVXOPT_FROM_CONE = 30
+"""The SDP solver by problem size (``jaxdelay.lmi._solvers.lead_solver``): an SDP whose largest PSD block has
+at least this order goes to CVXOPT first (the normal equations: a dense system of side #unknowns), a smaller
+one to Clarabel (the full KKT system: a dense block of side m(m + 1)/2 per block of order m). Measured on
+one process per size (docs/sdp-scale.md): equal at block order 18 (n = 4 under the paper's condition),
+CVXOPT 2.6 × faster at 34 (n = 8), 9 × at 66 (n = 16). The setting ``JAXDELAY_SDP_SOLVER`` (``auto``,
+``clarabel``, ``cvxopt``) overrides it."""
+
+SDP_MEMORY_GB = 8.0
+"""The memory an SDP's solver may take, GiB (``JAXDELAY_SDP_MEMORY_GB`` overrides it): an analysis or design
+whose estimated solver memory is larger refuses before it starts (``jaxdelay.lmi._solvers.check_memory``)."""

@@ -15,7 +15,7 @@ _LAZY = {
     "INFEASIBLE": "._solvers", "ConicData": "._solvers", "solve": "._solvers", "solve_data": "._solvers",
     # conic data written from a condition's builder (:mod:`._conic`)
     "STACKED": "._conic", "Stack": "._conic", "full_basis": "._conic", "stack": "._conic", "svec": "._conic",
-    "sym_basis": "._conic", "check_sdp_size": "._conic",
+    "sym_basis": "._conic", "check_sdp_size": "._conic", "check_sdp_memory": "._conic",
     # per-shape caches, the exact embedding of one condition's certificate into another's
     "cached": "._cache", "embed_certificate": "._embed",
 }

@@ -123,7 +123,9 @@ class AnalysisProblem:
         """The cvxpy statement (built on first use)."""
         return self._statement()[-1]
 
-    def solve(self, F, h_max: float, d: float | None = None, chain=None):
+    def solve(self, F, h_max: float, d: float | None = None, chain=None, lead: str | None = None):
+        """Solve at gain F and (h_max, d) along ``chain`` (``lead``: the first solver on the conic data, None for
+        the size rule of :func:`~jaxdelay.lmi._solvers.lead_solver`). Returns (status, attempts)."""
         F = np.asarray(F, dtype=float)
         chain = list(chain) if chain else _solvers.default_chain()
         coef = self.condition.coefficients(float(h_max), d if self.rate_bound else None, NUMPY)
@@ -132,7 +134,8 @@ class AnalysisProblem:
             status, attempts = _solvers.solve(self._loaded(F, h_max, d), chain)
             self._point = self._read(F)
             return status, attempts
-        status, attempts, pt = _solvers.solve_data(data, chain, lambda: (self._loaded(F, h_max, d), lambda: self._read(F)))
+        status, attempts, pt = _solvers.solve_data(data, chain, lambda: (self._loaded(F, h_max, d), lambda: self._read(F)),
+                                                   lead=lead)
         if isinstance(pt, np.ndarray):  # NaN entries stay: the certification says the solver returned NaN
             mats, g2 = self.conic.unpack(pt)
             pt = LKPoint({k: mats.get(k) for k in ("P", "Q", "R", "S")} | mats, g2, F)

@@ -23,7 +23,7 @@ from .. import _limits
 from ..errors import InputError
 from .conditions import Condition
 from .conditions._ops import NUMPY, Ops
-from ._solvers import ConicData
+from ._solvers import ConicData, check_memory
 
 
 class Stack(np.ndarray):
@@ -234,3 +234,28 @@ def check_sdp_size(plant, condition, h_max, d, source=None, field="condition") -
         raise InputError(f"{condition.name} on this plant is an SDP of {size} unknowns and {len(orders)} blocks of order "
                          f"{max(orders)}: its data need at least {need / 2**30:.3g} GiB, this machine has "
                          f"{have / 2**30:.3g} GiB; use a lower order", source, field)
+
+
+def sdp_shape(plant, condition: Condition, h_max: float, d: float | None, *, extra_unknowns: int = 0,
+              extra_order: int = 0) -> tuple[int, list]:
+    """(unknowns, cones) of ``condition``'s fixed-gain SDP on ``plant`` as :class:`FixedGainData` states it, from one
+    evaluation at a random point (nothing of the SDP's size is allocated). ``extra_unknowns`` and ``extra_order``
+    grow it into a design step's SDP (the gain's entries; the rows the step's Schur complement adds to each
+    negative block)."""
+    size, orders = data_size(plant, condition, h_max, d)
+    rng = np.random.default_rng(0)
+    lk = {}
+    for v in condition.variables():
+        M = rng.standard_normal(v.shape(plant.n))
+        lk[v.name] = M + M.T if v.symmetric else M
+    pos = [int(np.shape(M)[0]) for _, M in condition.positive(lk, NUMPY)]
+    cones = [("psd", k) for k in pos] + [("psd", k + extra_order) for k in orders] + [("nonneg", 1)]
+    return size + extra_unknowns, cones
+
+
+def check_sdp_memory(plant, condition: Condition, h_max: float, d: float | None, what: str = "analysis", *, chain=None,
+                     extra_unknowns: int = 0, extra_order: int = 0) -> None:
+    """Refuse up front an SDP (:func:`sdp_shape`) whose solver memory estimate exceeds the budget
+    (:func:`jaxdelay.lmi._solvers.check_memory`: one line naming the setting, ``InputError``)."""
+    unknowns, cones = sdp_shape(plant, condition, h_max, d, extra_unknowns=extra_unknowns, extra_order=extra_order)
+    check_memory(unknowns, cones, what, chain)

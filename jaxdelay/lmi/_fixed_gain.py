@@ -26,7 +26,7 @@ from . import _solvers
 from ._balancing import back_transform, balancing_of_state, balancing_transform, condition_number, lyapunov_guess, transform_system
 from ._builders import EPS, get_problem
 from ._certify import certify_values
-from ._conic import check_sdp_size
+from ._conic import check_sdp_memory, check_sdp_size
 from ._mingamma import GAMMA_RTOL, certify_at, refine_min_gamma
 from .conditions import Condition, get_condition
 from ..problem import Problem
@@ -220,7 +220,8 @@ def analyze(system: System, controller, h_max: float | None = None, d: float | N
     InputError
         A Problem given with any of ``h_max``, ``d``, ``gamma``, ``condition``, ``d_min`` (field ``h_max``);
         an h_max, γ or d out of range, a controller that does not fit the plant, an unknown condition, or
-        an SDP too large for this machine's memory (the message names the field).
+        an SDP too large for this machine's memory or the solver memory budget (``JAXDELAY_SDP_MEMORY_GB``;
+        the message names the field).
     """
 
     if isinstance(system, Problem):  # analyze(problem, controller): the problem's delays, condition and γ
@@ -235,6 +236,7 @@ def analyze(system: System, controller, h_max: float | None = None, d: float | N
     plant, F, ctrl = resolve_controller(system, controller)
     cond, d, notes = resolve_condition(condition, ctrl["kind"] == "dof", d, d_min)
     check_sdp_size(plant, cond, h_max, d)
+    check_sdp_memory(plant, cond, h_max, d, "analysis", chain=chain)
     case = _Case(system, plant, F, ctrl, h_max, d, cond, chain, eps)
     t0 = time.perf_counter()
     out = case.solve(gamma)
@@ -367,8 +369,17 @@ def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=Non
         # (SCS's rough point is enough to balance from); Clarabel alone in between, where re-balancing can
         # still help; a chain the caller chose, on every round
         default = chain is None or tuple(chain) == _solvers.DESIGN_CHAIN
-        status, attempts, vals = _solve_round(plant, condition, eps, T, F, h_max, d,
-                                              chain if (not default or k in (0, rounds - 1)) else ("CLARABEL",))
+        round_chain = chain if (not default or k in (0, rounds - 1)) else ("CLARABEL",)
+        status, attempts, vals = _solve_round(plant, condition, eps, T, F, h_max, d, round_chain)
+        cert, report, reasons = _certify_round(system, ctrl, vals, h_max, d, gamma, condition, status, attempts, T)
+        if cert is None and attempts and attempts[-1].solver == "CVXOPT" and status not in _solvers.INFEASIBLE \
+                and not (reasons and reasons[0].startswith("minimum γ")):  # above a requested γ: Clarabel would agree
+            # the size rule's CVXOPT point does not verify: this round again with Clarabel first
+            all_attempts += attempts
+            count.add(attempts)
+            notes.append(f"a CVXOPT point ({status}) did not verify; solved again with Clarabel")
+            status, attempts, vals = _solve_round(plant, condition, eps, T, F, h_max, d, round_chain, lead="CLARABEL")
+            cert, report, reasons = _certify_round(system, ctrl, vals, h_max, d, gamma, condition, status, attempts, T)
         all_attempts += attempts
         count.add(attempts)
         solver = attempts[-1].solver if attempts else None
@@ -379,8 +390,6 @@ def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=Non
             break
         gs = None if vals["gamma2"] is None else math.sqrt(max(vals["gamma2"], 0.0))
         g_solver = gs if gs is not None and (g_solver is None or gs < g_solver) else g_solver
-        extra = {"solver": solver, "status": status, "coordinates": "balanced" if T is not None else "given"}
-        cert, report, reasons = certify_values(system, ctrl, vals, h_max, d, gamma, condition, extra)
         if cert is None:
             last_reasons = ([f"solver status {status}"] if status not in _solvers.SOLUTION_PRESENT else []) + reasons
         best = _better(best, cert, report, status)
@@ -394,10 +403,19 @@ def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=Non
     return FixedGainSolve(None, None, last_reasons, status, solver, all_attempts, g_solver, solve_time, notes, count)
 
 
-def _solve_round(plant, condition, eps, T, F, h_max, d, chain):
+def _certify_round(system, ctrl, vals, h_max, d, gamma, condition, status, attempts, T):
+    """:func:`certify_values` of one round's point (None, None, [] after an infeasible status: nothing to check)."""
+    if status in _solvers.INFEASIBLE:
+        return None, None, []
+    solver = attempts[-1].solver if attempts else None
+    extra = {"solver": solver, "status": status, "coordinates": "balanced" if T is not None else "given"}
+    return certify_values(system, ctrl, vals, h_max, d, gamma, condition, extra)
+
+
+def _solve_round(plant, condition, eps, T, F, h_max, d, chain, lead=None):
     """(status, attempts, values in the user's coordinates) of one solve in coordinates x = T x̃."""
     prob = get_problem(plant if T is None else transform_system(plant, T), condition, eps)
-    status, attempts = prob.solve(F, h_max, d, chain)
+    status, attempts = prob.solve(F, h_max, d, chain, lead=lead)
     vals = prob.values()
     return status, attempts, (vals if T is None or status in _solvers.INFEASIBLE else back_transform(vals, T))
 

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
+import os
 import time
 import warnings
 
@@ -13,8 +15,9 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from .. import _interrupt, _native
+from .. import _defaults, _interrupt, _native
 from .._interrupt import raise_if_pending
+from ..errors import InputError
 
 SOLUTION_PRESENT = (cp.OPTIMAL,)
 INACCURATE = (cp.OPTIMAL_INACCURATE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED_INACCURATE, getattr(cp, "USER_LIMIT", "user_limit"))
@@ -69,6 +72,7 @@ class Attempt:
     wall_time: float  # including cvxpy's compile/unpack
     objective: float | None = None
     error: str | None = None
+    iterations: int | None = None
 
 
 SCS_SIGINT = -5  # SCS's status when a SIGINT arrived during its solve
@@ -159,42 +163,161 @@ def _clarabel_cones(cones):
     return [make[kind](k) for kind, k in cones]
 
 
-def solve_data(data: ConicData, chain: list[str] | None, fallback) -> tuple[str, list[Attempt], np.ndarray | None]:
-    """Solve conic data: Clarabel directly (no modelling layer: nothing to canonicalise) when it is first
-    in ``chain``; when that is not clean, the whole chain (Clarabel included: a different statement can
-    succeed where the data failed) on ``fallback()`` = (a cvxpy statement of the same SDP, a function
-    returning its point) (see :func:`solve`). Returns (status, attempts, point): x (the data's
-    variables) from Clarabel, ``read()``'s value from the fallback, None when no point came back. A
-    clean Clarabel status ends it; an inaccurate one is kept as the candidate if the chain finds nothing
-    clean."""
-    import clarabel
-    from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
+SOLVER_SETTING = "JAXDELAY_SDP_SOLVER"
+"""The environment setting that overrides the size rule: ``auto`` (the default: :data:`jaxdelay._defaults.SDP_CVXOPT_FROM_CONE`),
+``clarabel`` or ``cvxopt`` (every SDP whose chain Clarabel leads goes to that solver first)."""
 
+MEMORY_SETTING = "JAXDELAY_SDP_MEMORY_GB"
+"""The environment setting of the solver memory budget in GiB (default :data:`jaxdelay._defaults.SDP_MEMORY_GB`)."""
+
+SIZED = ("CLARABEL", "CVXOPT")  # the solvers the size rule chooses between
+
+
+def setting() -> str:
+    """The solver setting (``auto``, ``clarabel`` or ``cvxopt``), checked.
+
+    Raises
+    ------
+    InputError
+        On any other value (field: the setting's name).
+    """
+    v = os.environ.get(SOLVER_SETTING, "auto").strip().lower() or "auto"
+    if v not in ("auto", "clarabel", "cvxopt"):
+        raise InputError(f"{SOLVER_SETTING} must be auto, clarabel or cvxopt, got {v!r}", field=SOLVER_SETTING)
+    return v
+
+
+def largest_cone(cones) -> int:
+    """The order of the largest PSD block of a cone list (0 when there is none)."""
+    return max((k for kind, k in cones if kind == "psd"), default=0)
+
+
+def lead_solver(cones, chain) -> str | None:
+    """The solver that gets conic data first: for a chain Clarabel leads, CVXOPT when the largest PSD block has
+    order ≥ :data:`jaxdelay._defaults.SDP_CVXOPT_FROM_CONE` (or the setting :data:`SOLVER_SETTING` says
+    ``cvxopt``) and CVXOPT is installed, else Clarabel; for any other chain its first entry (a chain led by SCS or
+    MOSEK is the caller's choice)."""
+    if not chain:
+        return None
+    if chain[0] != "CLARABEL":
+        return chain[0]
+    how = setting()
+    big = largest_cone(cones) >= _defaults.SDP_CVXOPT_FROM_CONE
+    if (how == "cvxopt" or (how == "auto" and big)) and _cvxopt_installed():
+        return "CVXOPT"
+    return "CLARABEL"
+
+
+@functools.lru_cache(maxsize=1)
+def _cvxopt_installed() -> bool:
+    try:
+        import cvxopt  # noqa: F401
+    except ImportError:  # pragma: no cover - a dependency; a broken install falls back to Clarabel
+        return False
+    return True
+
+
+def memory_estimate(unknowns: int, cones, solver: str) -> int:
+    """Bytes the solver holds at its peak for an SDP of ``unknowns`` unknowns and ``cones`` (("psd", k), ("nonneg",
+    k), …). Clarabel: its KKT matrix and factor, 32 bytes per entry of each PSD block's dense k(k + 1)/2 square
+    (values and indices, matrix and factor) and 16 per entry of A (dense in the large blocks). CVXOPT: G dense,
+    k² rows per PSD block (two copies: G and its scaled copy) and the normal matrix, 8 bytes an entry. Checked
+    against measured peaks in docs/sdp-scale.md (n = 16 and 24 under the paper's condition)."""
+    tri = [k * (k + 1) // 2 if kind == "psd" else k for kind, k in cones]
+    if solver == "CVXOPT":
+        full = sum(k * k if kind == "psd" else k for kind, k in cones)
+        return int(8 * (2 * full * unknowns + 2 * unknowns * unknowns))
+    return int(32 * sum(t * t for (kind, _), t in zip(cones, tri) if kind == "psd") + 16 * sum(tri) * unknowns)
+
+
+def memory_budget() -> int:
+    """The solver memory budget in bytes (:data:`MEMORY_SETTING`, default :data:`jaxdelay._defaults.SDP_MEMORY_GB`).
+
+    Raises
+    ------
+    InputError
+        When the setting is not a positive number.
+    """
+    v = os.environ.get(MEMORY_SETTING)
+    try:
+        gb = _defaults.SDP_MEMORY_GB if v is None or not v.strip() else float(v)
+    except ValueError:
+        gb = float("nan")
+    if not (math.isfinite(gb) and gb > 0):
+        raise InputError(f"{MEMORY_SETTING} must be a positive number of GiB, got {v!r}", field=MEMORY_SETTING)
+    return int(gb * 2 ** 30)
+
+
+def check_memory(unknowns: int, cones, what: str, chain=None) -> None:
+    """Refuse, before anything is built, an SDP whose solver would need more than the budget.
+
+    Parameters
+    ----------
+    unknowns : int
+        The SDP's scalar unknowns.
+    cones : list of (str, int)
+        Its cones, as :class:`ConicData` lists them.
+    what : str
+        What the SDP is, for the message ("analysis", "design step").
+    chain : list of str, optional
+        The solver chain (None: the default); the estimate is of the solver :func:`lead_solver` picks.
+
+    Raises
+    ------
+    InputError
+        One line with the estimate, the budget and the setting that raises it (field :data:`MEMORY_SETTING`).
+    """
+    lead = lead_solver(cones, list(chain) if chain else default_chain())
+    solver = lead if lead in SIZED else "CLARABEL"
+    need, budget = memory_estimate(unknowns, cones, solver), memory_budget()
+    if need > budget:
+        raise InputError(f"this {what} is an SDP of {unknowns} unknowns with PSD blocks up to order {largest_cone(cones)}: "
+                         f"{solver.capitalize()} would need about {need / 2 ** 30:.1f} GiB, over the budget of "
+                         f"{budget / 2 ** 30:.1f} GiB (set {MEMORY_SETTING} to raise it)", field=MEMORY_SETTING)
+
+
+def _direct(name: str, data: ConicData) -> tuple[str, Attempt, np.ndarray | None]:
+    """One solver on the conic data itself (:mod:`._backends`): (status, attempt, x or None)."""
+    from . import _backends
+
+    raise_if_pending()
+    t0 = time.perf_counter()
+    fn = {"CLARABEL": lambda: _backends.solve_clarabel(data, SOLVER_OPTIONS["CLARABEL"]),
+          "CVXOPT": lambda: _backends.solve_cvxopt(data)}[name]
+    try:
+        raw = fn()
+        err = raw.error
+    except (ArithmeticError, ValueError, RuntimeError) as e:  # pragma: no cover - raised on bad data only
+        raw, err = _backends.Raw("solver_error", None, float("nan"), None, None), f"{e.__class__.__name__}: {str(e)[:200]}"
+    present = raw.status in SOLUTION_PRESENT + INACCURATE and raw.x is not None
+    att = Attempt(name, raw.status, raw.solve_time, time.perf_counter() - t0, raw.objective if present else None, err,
+                  raw.iterations)
+    return raw.status, att, raw.x if present else None
+
+
+def solve_data(data: ConicData, chain: list[str] | None, fallback, lead: str | None = None
+               ) -> tuple[str, list[Attempt], np.ndarray | None]:
+    """Solve conic data: the solver :func:`lead_solver` picks by size (CVXOPT or Clarabel, directly on the data:
+    no modelling layer, nothing to canonicalise) when Clarabel is first in ``chain``; after CVXOPT fails
+    (no clean status), Clarabel on the same data; when that is not clean either, the whole chain (Clarabel included: a
+    different statement can succeed where the data failed) on ``fallback()`` = (a cvxpy statement of the
+    same SDP, a function returning its point) (see :func:`solve`). ``lead`` overrides the size rule
+    (``"CLARABEL"``: the fallback of a CVXOPT point that did not verify). Returns (status, attempts, point):
+    x (the data's variables) from a direct solve, ``read()``'s value from the fallback, None when no point
+    came back. A clean status (optimal or infeasible) ends it; an inaccurate one is kept as the candidate
+    if the chain finds nothing clean."""
     chain = chain or default_chain()
     attempts: list[Attempt] = []
     candidate = None
     if chain and chain[0] == "CLARABEL":
-        raise_if_pending()
-        t0 = time.perf_counter()
-        settings = clarabel.DefaultSettings()
-        settings.verbose = False
-        for k, v in SOLVER_OPTIONS["CLARABEL"].items():
-            setattr(settings, k, v)
-        n = data.A.shape[1]
-        try:
-            sol = _native.call(lambda: clarabel.DefaultSolver(sp.csc_matrix((n, n)), data.c, data.A, data.b,
-                                                              _clarabel_cones(data.cones), settings).solve())
-            status, err = CLARABEL.STATUS_MAP.get(str(sol.status), "solver_error"), None
-        except (ArithmeticError, ValueError, RuntimeError) as e:  # pragma: no cover - Clarabel raises on bad data only
-            sol, status, err = None, "solver_error", f"{e.__class__.__name__}: {str(e)[:200]}"
-        present = status in SOLUTION_PRESENT + INACCURATE and err is None
-        x = np.array(sol.x, float) if present else None
-        attempts.append(Attempt("CLARABEL", status, float(sol.solve_time) if sol is not None else float("nan"),
-                                time.perf_counter() - t0, float(sol.obj_val) if present else None, err))
-        if status in SOLUTION_PRESENT or status in INFEASIBLE:
-            return status, attempts, x
-        if present:
-            candidate = (status, x)
+        first = lead or lead_solver(data.cones, chain)
+        for name in dict.fromkeys([first, "CLARABEL"]):
+            status, att, x = _direct(name, data)
+            attempts.append(att)
+            if status in SOLUTION_PRESENT or status in INFEASIBLE:
+                return status, attempts, x
+            if x is not None and candidate is None:
+                candidate = (status, x)
     if chain:
         problem, read = fallback()
         status, more = solve(problem, chain)

@@ -37,6 +37,7 @@ def run_design(problem: Problem, opts: DesignOptions) -> DesignResult:
     The result is never worse than the warm start's controller analysed at this delay class when the
     warm start is a certificate for a larger one (:func:`._monotone_h.no_worse_than_warm_start`)."""
     opts = opts.check_for(problem.is_dof)
+    _check_memory(problem)
     structured = not problem.structure.unstructured
     if structured:
         opts = _structured_options(problem, opts)
@@ -45,6 +46,18 @@ def run_design(problem: Problem, opts: DesignOptions) -> DesignResult:
     r = no_worse_than_warm_start(problem.system, r, problem.h_max, problem.d, problem.gamma, problem.structure.kind,
                                  nc, opts, problem.d_min)
     return _stamp_structure(problem, r) if structured else r
+
+
+def _check_memory(problem: Problem) -> None:
+    """Refuse up front a design whose SDPs' solver memory would exceed the budget (``JAXDELAY_SDP_MEMORY_GB``):
+    the descent's step is the fixed-gain SDP of the problem's condition with the gain's entries as unknowns and,
+    in each negative block, the rows of the step's Schur complement (2 m, 4 m with a delayed input)."""
+    from ..lmi import check_sdp_memory
+
+    plant = augment(problem.system, int(problem.structure.nc)) if problem.is_dof else problem.system
+    k = plant.m * (2 if getattr(plant.vertex(0), "Buh", None) is not None else 1)
+    check_sdp_memory(plant, problem.condition, problem.h_max, problem.d, "design step", extra_unknowns=plant.m * plant.p,
+                     extra_order=2 * k)
 
 
 def _structured_options(problem: Problem, opts: DesignOptions) -> DesignOptions:
