@@ -1,6 +1,19 @@
 """Bench section ``scale`` (issue 28): the fixed-gain analysis SDP and a short SOF design at plant orders up to 24.
 
-(Being written.)
+Rows ``analysis <condition>`` (plant order n in ``size``): ``jax s`` is the wall time of the package's
+``analyze`` (the solver the size rule picks, :func:`jaxdelay.lmi._solvers.lead_solver`, on conic data, and
+the exact verifier), ``loop s`` the baseline a user would write: the same SDP stated in cvxpy
+(``AnalysisProblem.problem``) solved by Clarabel through cvxpy, its point then verified the same way;
+``loop/jax`` the ratio. Extra keys: the solver and its iterations, the peak resident memory of each over
+the start of its solve (MiB, sampled), γ of each and whether the exact verifier accepted it. Rows
+``growth`` fit time ∝ n^k by least squares on log–log over the orders 8…24 present (``jax s``/``loop s``
+hold k). Rows ``design SOF`` (n = 8 and 16 unless ``--sizes`` says otherwise): a few descent iterations
+(``Descent(max_iter=3, starts=1, explore=False)``) with the size rule against the same design with
+``JAXDELAY_SDP_SOLVER=clarabel`` (the baseline), with the γ each certified.
+
+Orders: ``--quick`` 4, 8; default 4, 8, 12, 16 (Wirtinger up to 12); ``--sizes 4,8,12,16,24`` (plant orders,
+every value ≤ 64) runs those, Wirtinger up to :data:`WIRTINGER_MAX_N` (its SDPs grow as ~n^6: beyond, the
+baseline alone takes hours). Run it alone: ``jaxdelay bench --section scale --sizes 4,8,12,16,24``.
 """
 from __future__ import annotations
 
@@ -85,5 +98,116 @@ def _rss() -> int:
         return 0
 
 
+WIRTINGER_MAX_N = 16
+DESIGN_ORDERS = (8, 16)
+
+
+def _orders(sizes, quick):
+    if sizes and max(sizes) <= 64:
+        return sorted(set(int(n) for n in sizes))
+    return [4, 8] if quick else [4, 8, 12, 16]
+
+
+def _baseline(plant, F, h_max, cond):
+    """(wall s, status, γ certified or None, peak bytes, γ solver) of the cvxpy statement solved by Clarabel."""
+    import cvxpy as cp
+
+    from jaxdelay.certificate import sof_controller
+    from jaxdelay.lmi._builders import AnalysisProblem
+    from jaxdelay.lmi._certify import certify_values
+
+    prob = AnalysisProblem(plant, cond)
+    with PeakRSS() as mem:
+        t0 = time.perf_counter()
+        problem = prob._loaded(F, h_max, None)
+        try:
+            problem.solve(solver=cp.CLARABEL)
+            status = problem.status
+        except cp.error.SolverError as e:
+            status = f"solver_error: {str(e)[:60]}"
+        wall = time.perf_counter() - t0
+    vals = prob._read(F).values()
+    cert = None
+    if vals.get("gamma2") is not None:
+        cert = certify_values(plant, sof_controller(F), vals, h_max, None, None, cond)[0]
+    g = vals.get("gamma2")
+    return wall, status, None if cert is None else cert.gamma, mem.peak, None if g is None else float(np.sqrt(max(g, 0)))
+
+
+def _analysis_rows(orders, condition):
+    from jaxdelay.lmi.analysis import analyze
+
+    for n in orders:
+        plant, F, h_max, cond = scale_plant(n, condition)
+        with PeakRSS() as mem:
+            t0 = time.perf_counter()
+            r = analyze(plant, F, h_max, condition=cond)
+            wall = time.perf_counter() - t0
+        lead = r.attempts[0] if r.attempts else None
+        bw, bstatus, bgamma, bpeak, bg_solver = _baseline(plant, F, h_max, cond)
+        yield {"function": f"analysis {condition}", "size": n, "jax_s": wall, "loop_s": bw,
+               "solver": lead.solver if lead else None, "iterations": lead.iterations if lead else None,
+               "solves": len(r.attempts), "peak_MiB": mem.peak / 2 ** 20, "baseline_peak_MiB": bpeak / 2 ** 20,
+               "certified": r.certified, "gamma": r.gamma, "baseline_status": bstatus, "baseline_gamma": bgamma,
+               "note": (f"{lead.solver if lead else '-'} {lead.iterations if lead else '-'} it, "
+                        f"{'certified γ ' + format(r.gamma, '.6g') if r.certified else 'NOT certified'}, "
+                        f"{mem.peak / 2 ** 20:.0f} MiB; baseline Clarabel/cvxpy {bstatus}, "
+                        f"{'certified γ ' + format(bgamma, '.6g') if bgamma else 'not certified'}, "
+                        f"{bpeak / 2 ** 20:.0f} MiB")}
+
+
+def growth(rows, lo=8, hi=24):
+    """(k_package, k_baseline): slopes of log time on log n over the rows with lo ≤ n ≤ hi (None below 2 orders)."""
+    pts = [r for r in rows if lo <= r["size"] <= hi and r["jax_s"] and r["loop_s"]]
+    if len(pts) < 2:
+        return None, None
+    x = np.log([r["size"] for r in pts])
+    fit = lambda key: float(np.polyfit(x, np.log([r[key] for r in pts]), 1)[0])
+    return fit("jax_s"), fit("loop_s")
+
+
+def _design_rows(orders):
+    import jaxdelay as jd
+    from jaxdelay.lmi._solvers import SOLVER_SETTING
+
+    for n in orders:
+        plant, _, h_max, _ = scale_plant(n, "paper")
+        out = {}
+        for how in ("auto", "clarabel"):
+            old = os.environ.get(SOLVER_SETTING)
+            os.environ[SOLVER_SETTING] = how
+            try:
+                problem = jd.Problem(plant, jd.Static(), jd.DelayBounds(h_max=h_max))
+                with PeakRSS() as mem:
+                    t0 = time.perf_counter()
+                    r = jd.design(problem, method=jd.Descent(max_iter=3, starts=1, explore=False))
+                    out[how] = (time.perf_counter() - t0, r, mem.peak)
+            finally:
+                if old is None:
+                    os.environ.pop(SOLVER_SETTING, None)
+                else:
+                    os.environ[SOLVER_SETTING] = old
+        (wa, ra, pa), (wb, rb, pb) = out["auto"], out["clarabel"]
+        g = lambda r: f"γ {r.gamma:.6g} certified" if r.certified else "not certified"
+        yield {"function": "design SOF paper (3 it)", "size": n, "jax_s": wa, "loop_s": wb, "certified": ra.certified,
+               "gamma": ra.gamma if ra.certified else None, "baseline_gamma": rb.gamma if rb.certified else None,
+               "peak_MiB": pa / 2 ** 20, "baseline_peak_MiB": pb / 2 ** 20,
+               "note": f"size rule: {g(ra)}, {pa / 2 ** 20:.0f} MiB; Clarabel: {g(rb)}, {pb / 2 ** 20:.0f} MiB"}
+
+
 def run(sizes, quick):
-    return []
+    orders = _orders(sizes, quick)
+    explicit = bool(sizes) and max(sizes) <= 64
+    for condition, cap in (("paper", None), ("wirtinger", WIRTINGER_MAX_N if explicit else 12)):
+        rows = []
+        for row in _analysis_rows([n for n in orders if cap is None or n <= cap], condition):
+            rows.append(row)
+            yield row
+        kp, kb = growth(rows)
+        if kp is not None:
+            span = [r["size"] for r in rows if 8 <= r["size"] <= 24]
+            yield {"function": f"growth exponent {condition}", "size": f"{min(span)}-{max(span)}", "jax_s": kp,
+                   "loop_s": kb, "loop_ratio": None, "note": f"time ∝ n^k fitted on n = {span}: package k = {kp:.2f}, "
+                                                             f"baseline k = {kb:.2f} (jax s / loop s hold k)"}
+    design = [n for n in orders if n in DESIGN_ORDERS] if explicit else ([8] if quick else [8, 16])
+    yield from _design_rows(design)

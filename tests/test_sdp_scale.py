@@ -1,0 +1,228 @@
+"""The SDP solver by size (issue 28): the size rule and its setting, the fallbacks, CVXOPT's certificates
+against Clarabel's, the conic forms handed to CVXOPT and SCS, and the memory budget's refusal."""
+import math
+
+import numpy as np
+import pytest
+
+from jaxdelay import _defaults
+from jaxdelay.errors import InputError
+from jaxdelay._system import make_system
+from jaxdelay.lmi import _backends, _solvers
+from jaxdelay.lmi._conic import FixedGainData, sdp_shape
+from jaxdelay.lmi.analysis import analyze, max_h
+from jaxdelay.lmi.conditions import NUMPY, get_condition
+
+CUT = _defaults.SDP_CVXOPT_FROM_CONE
+
+
+def plant(n=3, seed=1):
+    """A 2-vertex plant, open-loop stable with margin 1, small delayed term: the zero gain's analysis at
+    h_max = 0.3 is far inside the feasible set (γ is set by the plant, not by a boundary)."""
+    rng = np.random.default_rng(seed)
+    verts = []
+    for _ in range(2):
+        A = rng.normal(size=(n, n)) / np.sqrt(n)
+        A -= (np.linalg.eigvals(A).real.max() + 1.0) * np.eye(n)
+        verts.append({"A": A, "Ah": 0.3 * rng.normal(size=(n, n)) / np.sqrt(n)})
+    return make_system(Bw=rng.normal(size=(n, 1)), Bu=rng.normal(size=(n, 1)), Cz=rng.normal(size=(1, n)) / np.sqrt(n),
+                       Cy=rng.normal(size=(2, n)), vertices=verts, **verts[0])
+
+
+F0 = np.zeros((1, 2))
+
+
+# ------------------------------------------------------------------------------------------ the size rule
+
+def test_size_rule_picks_by_the_largest_block(monkeypatch):
+    monkeypatch.delenv(_solvers.SOLVER_SETTING, raising=False)
+    small, big = [("psd", 4), ("psd", CUT - 1), ("nonneg", 1)], [("psd", 4), ("psd", CUT), ("nonneg", 1)]
+    assert _solvers.lead_solver(small, ["CLARABEL", "SCS"]) == "CLARABEL"
+    assert _solvers.lead_solver(big, ["CLARABEL", "SCS"]) == "CVXOPT"
+    assert _solvers.lead_solver(big, ["SCS"]) == "SCS"             # a chain another solver leads is the caller's
+    monkeypatch.setenv(_solvers.SOLVER_SETTING, "clarabel")
+    assert _solvers.lead_solver(big, ["CLARABEL"]) == "CLARABEL"
+    monkeypatch.setenv(_solvers.SOLVER_SETTING, "CVXOPT")
+    assert _solvers.lead_solver(small, ["CLARABEL"]) == "CVXOPT"
+    monkeypatch.setenv(_solvers.SOLVER_SETTING, "mosek")
+    with pytest.raises(InputError, match=_solvers.SOLVER_SETTING):
+        _solvers.lead_solver(small, ["CLARABEL"])
+
+
+def test_analysis_and_descent_step_use_the_rule(monkeypatch):
+    """A 3-state analysis and a descent step go to CVXOPT with the setting, Clarabel without (their blocks are
+    below the threshold): the first attempt's solver says which, and both certify."""
+    s = plant()
+    monkeypatch.setenv(_solvers.SOLVER_SETTING, "auto")
+    r = analyze(s, F0, 0.3)
+    assert r.certified and r.attempts[0].solver == "CLARABEL"
+    monkeypatch.setenv(_solvers.SOLVER_SETTING, "cvxopt")
+    r = analyze(s, F0, 0.3)
+    assert r.certified and r.attempts[0].solver == "CVXOPT" and r.attempts[0].iterations > 0
+
+    # the default descent's step (the same conic-data path), linearised at the certificate's point
+    from jaxdelay.lmi import DESIGN_CHAIN
+    from jaxdelay.synthesis._steps import LinearizedStep
+
+    vals = r.certificate.point.values()
+    for how, lead in (("auto", "CLARABEL"), ("cvxopt", "CVXOPT")):
+        monkeypatch.setenv(_solvers.SOLVER_SETTING, how)
+        step = LinearizedStep(s, False)
+        step.set(s, F0, vals["P"], vals["S"], 0.3, None, 1.0, gamma2_cap=2 * r.gamma ** 2)
+        status, attempts = step.solve(list(DESIGN_CHAIN))
+        assert attempts[0].solver == lead and status == "optimal"
+        assert step.values()["gamma2"] <= r.gamma ** 2 * (1 + 1e-6)   # the step's point keeps γ (never rises)
+
+
+# ------------------------------------------------------------------------------------------ fallbacks
+
+def test_solver_error_falls_back_to_clarabel(monkeypatch):
+    monkeypatch.setenv(_solvers.SOLVER_SETTING, "cvxopt")
+    monkeypatch.setattr(_backends, "solve_cvxopt",
+                        lambda data, options=None: _backends.Raw("solver_error", None, 0.0, None, None, error="planted"))
+    r = analyze(plant(), F0, 0.3)
+    assert [a.solver for a in r.attempts[:2]] == ["CVXOPT", "CLARABEL"]
+    assert r.attempts[0].error == "planted" and r.certified
+
+
+def test_point_that_does_not_verify_is_solved_again_by_clarabel(monkeypatch):
+    """CVXOPT 'optimal' with a point that is not a certificate (every LK matrix zero): the round is solved
+    again with Clarabel first, and the analysis certifies the γ Clarabel alone certifies."""
+    s = plant()
+    monkeypatch.setenv(_solvers.SOLVER_SETTING, "clarabel")
+    ref = analyze(s, F0, 0.3)
+    monkeypatch.setenv(_solvers.SOLVER_SETTING, "cvxopt")
+    bad = lambda data, options=None: _backends.Raw("optimal", np.zeros(data.A.shape[1]), 0.0, 1, 0.0)
+    monkeypatch.setattr(_backends, "solve_cvxopt", bad)
+    r = analyze(s, F0, 0.3)
+    assert r.certified and any("did not verify" in n for n in r.notes)
+    assert "CLARABEL" in [a.solver for a in r.attempts]
+    assert r.gamma == pytest.approx(ref.gamma, rel=1e-6)
+
+
+# ------------------------------------------------------------------------------------------ CVXOPT vs Clarabel
+
+@pytest.mark.parametrize("condition", [None, "wirtinger"])
+def test_cvxopt_certificate_matches_clarabel(monkeypatch, condition):
+    """Far inside the feasible set the two solvers' certified γ agree to 1e-4 (both are optima of the same SDP,
+    to CVXOPT's reltol 1e-6 on γ², plus the verifier's γ bumps); each certificate passed the exact verifier."""
+    from jaxdelay.verification import verify
+
+    s = plant()
+    out = {}
+    for how in ("clarabel", "cvxopt"):
+        monkeypatch.setenv(_solvers.SOLVER_SETTING, how)
+        r = analyze(s, F0, 0.3, condition=condition)
+        assert r.certified, (how, r.reasons)
+        assert r.attempts[0].solver == how.upper()
+        assert verify(s, r.certificate, interior_samples=0).certified
+        out[how] = r.gamma
+    assert out["cvxopt"] == pytest.approx(out["clarabel"], rel=1e-4)
+
+
+def test_cvxopt_max_h_matches_clarabel(monkeypatch):
+    """The largest certified h_max at a γ twice the h = 0.3 optimum: a bisection, so the two agree to its
+    bracket (rtol 1e-2 here) and a margin for the two solvers' last probes: 5 %."""
+    s = plant()
+    gamma = 2 * analyze(s, F0, 0.3).gamma
+    out = {}
+    for how in ("clarabel", "cvxopt"):
+        monkeypatch.setenv(_solvers.SOLVER_SETTING, how)
+        out[how] = max_h(s, F0, gamma, h_start=0.3, rtol=1e-2)
+        assert out[how].certified
+    assert out["cvxopt"].h_max == pytest.approx(out["clarabel"].h_max, rel=5e-2)
+
+
+# ------------------------------------------------------------------------------------------ the conic forms
+
+def _svec_to_mat(v, k):
+    M = np.zeros((k, k))
+    t = 0
+    for j in range(k):
+        for i in range(j + 1):
+            M[i, j] = M[j, i] = v[t] if i == j else v[t] / math.sqrt(2.0)
+            t += 1
+    return M
+
+
+def _data():
+    s = plant(n=2)
+    cond = get_condition(None, d=None)
+    return FixedGainData(s, cond, 1e-7).data(np.array([[0.3, -0.2]]), cond.coefficients(0.3, None, NUMPY))
+
+
+def _clarabel_blocks(data, x):
+    """The PSD blocks b − A x of Clarabel's form as matrices (the reference)."""
+    slack, out, r = data.b - data.A @ x, [], 0
+    for kind, k in data.cones:
+        size = k * (k + 1) // 2 if kind == "psd" else k
+        if kind == "psd":
+            out.append(_svec_to_mat(slack[r:r + size], k))
+        r += size
+    return out
+
+
+def test_cvxopt_form_gives_the_same_matrices():
+    data = _data()
+    x = np.random.default_rng(3).normal(size=data.A.shape[1])
+    G, h, dims = _backends.cvxopt_form(data)
+    s = h - G @ x
+    r = dims["l"] + sum(dims["q"])
+    for k, ref in zip(dims["s"], _clarabel_blocks(data, x)):
+        L = s[r:r + k * k].reshape((k, k), order="F")
+        np.testing.assert_allclose(np.tril(L), np.tril(ref), atol=1e-12)
+        assert np.all(np.triu(L, 1) == 0)
+        r += k * k
+
+
+def test_scs_form_gives_the_same_matrices_and_tightens():
+    data = _data()
+    x = np.random.default_rng(4).normal(size=data.A.shape[1])
+    A, b, cone = _backends.scs_form(data, tighten=0.25)
+    s = b - A @ x
+    r = cone["l"] + sum(cone["q"])
+    for k, ref in zip(cone["s"], _clarabel_blocks(data, x)):
+        M, t = np.zeros((k, k)), 0
+        for c in range(k):
+            for rr in range(c, k):
+                M[rr, c] = M[c, rr] = s[r + t] if rr == c else s[r + t] / math.sqrt(2.0)
+                t += 1
+        np.testing.assert_allclose(M, ref - 0.25 * np.eye(k), atol=1e-12)
+        r += t
+
+
+# ------------------------------------------------------------------------------------------ memory
+
+def test_shape_is_the_data_built():
+    s = plant(n=3)
+    for name in (None, "wirtinger"):
+        cond = get_condition(name, d=None)
+        data = FixedGainData(s, cond, 1e-7).data(F0, cond.coefficients(0.3, None, NUMPY))
+        unknowns, cones = sdp_shape(s, cond, 0.3, None)
+        assert unknowns == data.A.shape[1]
+        assert sorted(cones) == sorted(data.cones)
+
+
+def test_memory_refusal_is_one_line(monkeypatch, cli, tmp_path):
+    import jaxdelay as jd
+
+    s = plant()
+    monkeypatch.setenv(_solvers.MEMORY_SETTING, "1e-6")
+    with pytest.raises(InputError, match=r"would need about .* GiB, over the budget of .*JAXDELAY_SDP_MEMORY_GB") as e:
+        analyze(s, F0, 0.3)
+    assert "\n" not in str(e.value)
+    with pytest.raises(InputError, match="design step .*JAXDELAY_SDP_MEMORY_GB"):
+        jd.design(jd.Problem(s, jd.Static(), jd.DelayBounds(h_max=0.3)), method=jd.Descent(max_iter=1, starts=1))
+    code, out, err = cli("analyze", "paper:2", "--gain", "[[-151.5769, 36.6976]]", "--hmax", "0.51")
+    assert code == 2 and err.count("\n") == 1 and _solvers.MEMORY_SETTING in err and "Traceback" not in err
+    monkeypatch.setenv(_solvers.MEMORY_SETTING, "lots")
+    with pytest.raises(InputError, match="positive number of GiB"):
+        analyze(s, F0, 0.3)
+
+
+def test_memory_estimates_grow_as_the_solvers_do():
+    """Clarabel's estimate grows as the square of its dense k(k+1)/2 blocks (~k⁴), CVXOPT's as G (k² rows)."""
+    c1, c2 = [("psd", 40)], [("psd", 80)]
+    clar = _solvers.memory_estimate(100, c2, "CLARABEL") / _solvers.memory_estimate(100, c1, "CLARABEL")
+    cvx = _solvers.memory_estimate(100, c2, "CVXOPT") / _solvers.memory_estimate(100, c1, "CVXOPT")
+    assert 14 < clar < 17 and 3 < cvx < 4.1
