@@ -19,10 +19,12 @@ SDPs each), so the bracket is ten times wider; the result says which width it re
 SDP_CVXOPT_FROM_CONE = 30
 """The SDP solver by problem size (``jaxdelay.lmi._solvers.lead_solver``): an SDP whose largest PSD block has
 at least this order goes to CVXOPT first (the normal equations: a dense system of side #unknowns), a smaller
-one to Clarabel (the full KKT system: a dense block of side m(m + 1)/2 per block of order m). Measured on
-one process per size (docs/sdp-scale.md): equal at block order 18 (n = 4 under the paper's condition),
-CVXOPT 2.6 × faster at 34 (n = 8), 9 × at 66 (n = 16). The setting ``JAXDELAY_SDP_SOLVER`` (``auto``,
-``clarabel``, ``cvxopt``) overrides it."""
+one to Clarabel (the full KKT system: a dense block of side m(m + 1)/2 per block of order m). Measured in one
+process per size, fixed-gain analysis under the paper's condition (docs/sdp-scale.md): equal at block order 18
+(n = 4), CVXOPT 1.2–2.5 × at 26 (n = 6, tens of milliseconds), 2.6 × at 34 (n = 8), 9 × at 66 (n = 16), 14 ×
+at 98 (n = 24). The cut sits between 26 and 34 so that the paper's plants (n ≤ 4; DOF n + n_c ≤ 6, blocks
+≤ 26), whose solver behaviour the test suite records, stay on Clarabel. The setting ``JAXDELAY_SDP_SOLVER``
+(``auto``, ``clarabel``, ``cvxopt``) overrides it."""
 
 SDP_MEMORY_GB = 8.0
 """The memory an SDP's solver may take, GiB (``JAXDELAY_SDP_MEMORY_GB`` overrides it): an analysis or design

@@ -47,7 +47,7 @@ def generated_plant(n, p, seed, vertices=2):
 def _both(plant, cond, F, h, d):
     """(γ² on the conic data, γ² on the cvxpy statement, the conic problem) with Clarabel."""
     prob = get_problem(plant, cond)
-    st, att = prob.solve(F, h, d, chain=CLARABEL)
+    st, att = prob.solve(F, h, d, chain=CLARABEL, lead="CLARABEL")   # Clarabel, whatever the size rule says
     g_conic = prob.values()["gamma2"]
     assert prob.conic.stackable and att[0].solver == "CLARABEL"
     _cache.clear()

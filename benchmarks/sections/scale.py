@@ -12,8 +12,8 @@ hold k). Rows ``design SOF`` (n = 8 and 16 unless ``--sizes`` says otherwise): a
 ``JAXDELAY_SDP_SOLVER=clarabel`` (the baseline), with the γ each certified.
 
 Orders: ``--quick`` 4, 8; default 4, 8, 12, 16 (Wirtinger up to 12); ``--sizes 4,8,12,16,24`` (plant orders,
-every value ≤ 64) runs those, Wirtinger up to :data:`WIRTINGER_MAX_N` (its SDPs grow as ~n^6: beyond, the
-baseline alone takes hours). Run it alone: ``jaxdelay bench --section scale --sizes 4,8,12,16,24``.
+every value ≤ 64) runs those, Wirtinger up to :data:`WIRTINGER_MAX_N` (its SDPs grow as ~n^6), the baseline
+up to :data:`BASELINE_MAX_N` (Wirtinger 12: at 16 Clarabel takes 35–47 s an iteration, issue 28). Run it alone: ``jaxdelay bench --section scale --sizes 4,8,12,16,24``.
 """
 from __future__ import annotations
 
@@ -99,6 +99,7 @@ def _rss() -> int:
 
 
 WIRTINGER_MAX_N = 16
+BASELINE_MAX_N = {"paper": 32, "wirtinger": 12}   # beyond, the baseline's Clarabel solve takes over 20 minutes here
 DESIGN_ORDERS = (8, 16)
 
 
@@ -144,17 +145,23 @@ def _analysis_rows(orders, condition):
             r = analyze(plant, F, h_max, condition=cond)
             wall = time.perf_counter() - t0
         lead = r.attempts[0] if r.attempts else None
-        bw, bstatus, bgamma, bpeak, bg_solver = _baseline(plant, F, h_max, cond)
+        if n <= BASELINE_MAX_N[condition]:
+            bw, bstatus, bgamma, bpeak, bg_solver = _baseline(plant, F, h_max, cond)
+        else:
+            bw, bstatus, bgamma, bpeak, bg_solver = None, "not run (over BASELINE_MAX_N)", None, 0, None
         yield {"function": f"analysis {condition}", "size": n, "jax_s": wall, "loop_s": bw,
                "solver": lead.solver if lead else None, "iterations": lead.iterations if lead else None,
                "solves": len(r.attempts), "peak_MiB": mem.peak / 2 ** 20, "baseline_peak_MiB": bpeak / 2 ** 20,
-               "certified": r.certified, "gamma": r.gamma, "baseline_status": bstatus, "baseline_gamma": bgamma,
-               "note": (f"{lead.solver if lead else '-'} {lead.iterations if lead else '-'} it, "
-                        f"{'certified γ ' + format(r.gamma, '.6g') if r.certified else 'NOT certified'}, "
-                        f"{mem.peak / 2 ** 20:.0f} MiB; baseline Clarabel/cvxpy {bstatus}, "
-                        f"{'certified γ ' + format(bgamma, '.6g') if bgamma else 'not certified'}, "
-                        f"{bpeak / 2 ** 20:.0f} MiB")}
+               "certified": r.certified, "gamma": r.gamma, "baseline_status": bstatus, "baseline_gamma": bgamma, "baseline_gamma_solver": bg_solver,
+               "note": _note(lead, r, mem.peak, bw, bstatus, bgamma, bpeak)}
 
+
+def _note(lead, r, peak, bw, bstatus, bgamma, bpeak) -> str:
+    cert = lambda g: f"certified γ {g:.6g}" if g else "NOT certified"
+    out = f"{lead.solver if lead else '-'} {lead.iterations if lead else '-'} it, {cert(r.gamma)}, {peak / 2 ** 20:.0f} MiB"
+    if bw is None:
+        return out + f"; baseline {bstatus}"
+    return out + f"; baseline Clarabel/cvxpy {bstatus}, {cert(bgamma)}, {bpeak / 2 ** 20:.0f} MiB"
 
 def growth(rows, lo=8, hi=24):
     """(k_package, k_baseline): slopes of log time on log n over the rows with lo ≤ n ≤ hi (None below 2 orders)."""
@@ -181,7 +188,8 @@ def _design_rows(orders):
                 with PeakRSS() as mem:
                     t0 = time.perf_counter()
                     r = jd.design(problem, method=jd.Descent(max_iter=3, starts=1, explore=False))
-                    out[how] = (time.perf_counter() - t0, r, mem.peak)
+                    wall = time.perf_counter() - t0
+                out[how] = (wall, r, mem.peak)
             finally:
                 if old is None:
                     os.environ.pop(SOLVER_SETTING, None)
