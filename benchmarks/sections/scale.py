@@ -2,7 +2,7 @@
 
 Rows ``analysis <condition>`` (plant order n in ``size``): ``jax s`` is the wall time of the package's
 ``analyze`` (the solver the size rule picks, :func:`jaxdelay.lmi._solvers.lead_solver`, on conic data, and
-the exact verifier), ``loop s`` the baseline a user would write: the same SDP stated in cvxpy
+the exact verifier; ``solver_s`` the solvers' own seconds), ``loop s`` the baseline a user would write: the same SDP stated in cvxpy
 (``AnalysisProblem.problem``) solved by Clarabel through cvxpy, its point then verified the same way;
 ``loop/jax`` the ratio. Extra keys: the solver and its iterations, the peak resident memory of each over
 the start of its solve (MiB, sampled), γ of each and whether the exact verifier accepted it. Rows
@@ -17,6 +17,7 @@ up to :data:`BASELINE_MAX_N` (Wirtinger 12: at 16 Clarabel takes 35–47 s an it
 """
 from __future__ import annotations
 
+import math
 import os
 import threading
 import time
@@ -110,7 +111,8 @@ def _orders(sizes, quick):
 
 
 def _baseline(plant, F, h_max, cond):
-    """(wall s, status, γ certified or None, peak bytes, γ solver) of the cvxpy statement solved by Clarabel."""
+    """(wall s, status, γ certified or None, peak bytes, γ solver, Clarabel's own s) of the cvxpy statement solved
+    by Clarabel (the wall time is cvxpy's solve: canonicalisation and Clarabel, not the verification after it)."""
     import cvxpy as cp
 
     from jaxdelay.certificate import sof_controller
@@ -124,15 +126,17 @@ def _baseline(plant, F, h_max, cond):
         try:
             problem.solve(solver=cp.CLARABEL)
             status = problem.status
+            solver_s = problem.solver_stats.solve_time
         except cp.error.SolverError as e:
-            status = f"solver_error: {str(e)[:60]}"
+            status, solver_s = f"solver_error: {str(e)[:60]}", None
         wall = time.perf_counter() - t0
     vals = prob._read(F).values()
     cert = None
     if vals.get("gamma2") is not None:
         cert = certify_values(plant, sof_controller(F), vals, h_max, None, None, cond)[0]
     g = vals.get("gamma2")
-    return wall, status, None if cert is None else cert.gamma, mem.peak, None if g is None else float(np.sqrt(max(g, 0)))
+    return (wall, status, None if cert is None else cert.gamma, mem.peak, None if g is None else float(np.sqrt(max(g, 0))),
+            solver_s)
 
 
 def _analysis_rows(orders, condition):
@@ -146,14 +150,16 @@ def _analysis_rows(orders, condition):
             wall = time.perf_counter() - t0
         lead = r.attempts[0] if r.attempts else None
         if n <= BASELINE_MAX_N[condition]:
-            bw, bstatus, bgamma, bpeak, bg_solver = _baseline(plant, F, h_max, cond)
+            bw, bstatus, bgamma, bpeak, bg_solver, bsolver_s = _baseline(plant, F, h_max, cond)
         else:
-            bw, bstatus, bgamma, bpeak, bg_solver = None, "not run (over BASELINE_MAX_N)", None, 0, None
+            bw, bstatus, bgamma, bpeak, bg_solver, bsolver_s = None, "not run (over BASELINE_MAX_N)", None, 0, None, None
+        solver_s = sum(a.solve_time for a in r.attempts if math.isfinite(a.solve_time))
         yield {"function": f"analysis {condition}", "size": n, "jax_s": wall, "loop_s": bw,
                "solver": lead.solver if lead else None, "iterations": lead.iterations if lead else None,
-               "solves": len(r.attempts), "peak_MiB": mem.peak / 2 ** 20, "baseline_peak_MiB": bpeak / 2 ** 20,
+               "solves": len(r.attempts), "solver_s": solver_s, "baseline_solver_s": bsolver_s, "peak_MiB": mem.peak / 2 ** 20, "baseline_peak_MiB": bpeak / 2 ** 20,
                "certified": r.certified, "gamma": r.gamma, "baseline_status": bstatus, "baseline_gamma": bgamma, "baseline_gamma_solver": bg_solver,
-               "note": _note(lead, r, mem.peak, bw, bstatus, bgamma, bpeak)}
+               "note": _note(lead, r, mem.peak, bw, bstatus, bgamma, bpeak) + f"; solver s {solver_s:.3g}"
+                       + ("" if bsolver_s is None else f" vs {bsolver_s:.3g}")}
 
 
 def _note(lead, r, peak, bw, bstatus, bgamma, bpeak) -> str:

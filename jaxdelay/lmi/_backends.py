@@ -194,12 +194,17 @@ def solve_scs(data, *, tighten: float = 1e-6, warm=None, options=None) -> Raw:
 
 # ----------------------------------------------------------------------------------------------- Clarabel
 
+def _clarabel_cones(cones):
+    import clarabel
+
+    make = {"psd": clarabel.PSDTriangleConeT, "nonneg": clarabel.NonnegativeConeT, "soc": clarabel.SecondOrderConeT}
+    return [make[kind](k) for kind, k in cones]
+
+
 def solve_clarabel(data, settings=None) -> Raw:
     """Clarabel on ``data`` (its own form: no conversion)."""
     import clarabel
     from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
-
-    from ._solvers import _clarabel_cones
 
     s = clarabel.DefaultSettings()
     s.verbose = False

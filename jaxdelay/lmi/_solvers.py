@@ -17,6 +17,7 @@ import scipy.sparse as sp
 
 from .. import _defaults, _interrupt, _native
 from .._interrupt import raise_if_pending
+from . import _backends
 from ..errors import InputError
 
 SOLUTION_PRESENT = (cp.OPTIMAL,)
@@ -156,13 +157,6 @@ class ConicData:
     cones: list
 
 
-def _clarabel_cones(cones):
-    import clarabel
-
-    make = {"psd": clarabel.PSDTriangleConeT, "nonneg": clarabel.NonnegativeConeT, "soc": clarabel.SecondOrderConeT}
-    return [make[kind](k) for kind, k in cones]
-
-
 SOLVER_SETTING = "JAXDELAY_SDP_SOLVER"
 """The environment setting that overrides the size rule: ``auto`` (the default: :data:`jaxdelay._defaults.SDP_CVXOPT_FROM_CONE`),
 ``clarabel`` or ``cvxopt`` (every SDP whose chain Clarabel leads goes to that solver first)."""
@@ -278,8 +272,6 @@ def check_memory(unknowns: int, cones, what: str, chain=None) -> None:
 
 def _direct(name: str, data: ConicData) -> tuple[str, Attempt, np.ndarray | None]:
     """One solver on the conic data itself (:mod:`._backends`): (status, attempt, x or None)."""
-    from . import _backends
-
     raise_if_pending()
     t0 = time.perf_counter()
     fn = {"CLARABEL": lambda: _backends.solve_clarabel(data, SOLVER_OPTIONS["CLARABEL"]),
