@@ -225,3 +225,28 @@ def run(sizes, quick):
                                                              f"baseline k = {kb:.2f} (jax s / loop s hold k)"}
     design = [n for n in orders if n in DESIGN_ORDERS] if explicit else ([8] if quick else [8, 16])
     yield from _design_rows(design)
+
+
+def markdown(rows) -> str:
+    """The section's table: the package against the baseline, with solver seconds, iterations, memory and γ."""
+    f = lambda x, spec=".3g": "-" if x is None else format(x, spec)
+    out = ["| row | n | package s | its solver s | solver, iterations | peak MiB | baseline s | Clarabel s | "
+           "peak MiB | baseline / package | certified γ (package / baseline) |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r["function"].startswith("growth"):
+            out.append(f"| {r['function']} | {r['size']} | k = {f(r['jax_s'], '.2f')} | | | | k = {f(r['loop_s'], '.2f')} "
+                       f"| | | | |")
+            continue
+        ratio = r["loop_s"] / r["jax_s"] if r.get("loop_s") and r.get("jax_s") else None
+        solver = "" if r.get("solver") is None else f"{r['solver']}, {r.get('iterations')}"
+        out.append(f"| {r['function']} | {r['size']} | {f(r['jax_s'])} | {f(r.get('solver_s'))} | {solver} | "
+                   f"{f(r.get('peak_MiB'), '.0f')} | {f(r.get('loop_s'))} | {f(r.get('baseline_solver_s'))} | "
+                   f"{f(r.get('baseline_peak_MiB'), '.0f') if r.get('loop_s') else '-'} | {f(ratio, '.1f')} | "
+                   f"{f(r.get('gamma'), '.6g')} / {f(r.get('baseline_gamma'), '.6g')} |")
+    out += ["", "Package: `analyze` (the size rule's solver on conic data, then the exact verifier; its solver's own "
+                "seconds apart) or `design` with the size rule. Baseline: the same SDP stated in cvxpy, solved by "
+                "Clarabel through cvxpy (its wall: canonicalisation and solve; its point verified after, untimed), "
+                "or the same design with `JAXDELAY_SDP_SOLVER=clarabel`. Peak MiB: resident memory over the start "
+                "of each, sampled every 5 ms. γ: certified by the exact verifier, `-` when not."]
+    return "\n".join(out)
