@@ -266,8 +266,9 @@ def check_memory(unknowns: int, cones, what: str, chain=None) -> None:
     need, budget = memory_estimate(unknowns, cones, solver), memory_budget()
     if need > budget:
         raise InputError(f"this {what} is an SDP of {unknowns} unknowns with PSD blocks up to order {largest_cone(cones)}: "
-                         f"{solver.capitalize()} would need about {need / 2 ** 30:.1f} GiB, over the budget of "
-                         f"{budget / 2 ** 30:.1f} GiB (set {MEMORY_SETTING} to raise it)", field=MEMORY_SETTING)
+                         f"{'CVXOPT' if solver == 'CVXOPT' else 'Clarabel'} would need about {need / 2 ** 30:.3g} GiB, "
+                         f"over the budget of {budget / 2 ** 30:.3g} GiB (set {MEMORY_SETTING} to raise it)",
+                         field=MEMORY_SETTING)
 
 
 def _direct(name: str, data: ConicData) -> tuple[str, Attempt, np.ndarray | None]:
