@@ -226,3 +226,9 @@ def test_memory_estimates_grow_as_the_solvers_do():
     clar = _solvers.memory_estimate(100, c2, "CLARABEL") / _solvers.memory_estimate(100, c1, "CLARABEL")
     cvx = _solvers.memory_estimate(100, c2, "CVXOPT") / _solvers.memory_estimate(100, c1, "CVXOPT")
     assert 14 < clar < 17 and 3 < cvx < 4.1
+
+
+def test_sdp_starts_counts_a_fallback_once():
+    a = lambda name: _solvers.Attempt(name, "optimal", 0.0, 0.0)
+    assert _solvers.sdp_starts([a("CVXOPT"), a("CLARABEL"), a("SCS")]) == 1
+    assert _solvers.sdp_starts([a("CLARABEL"), a("SCS"), a("CVXOPT"), a("CVXOPT")]) == 3

@@ -271,6 +271,16 @@ def check_memory(unknowns: int, cones, what: str, chain=None) -> None:
                          field=MEMORY_SETTING)
 
 
+def sdp_starts(attempts) -> int:
+    """The SDPs a list of attempts of the design chain solved: each starts with CVXOPT or Clarabel, and a Clarabel
+    attempt right after CVXOPT is that SDP's fallback (:func:`solve_data`), not a new one."""
+    out, prev = 0, None
+    for a in attempts:
+        out += a.solver == "CVXOPT" or (a.solver == "CLARABEL" and prev != "CVXOPT")
+        prev = a.solver
+    return out
+
+
 def _direct(name: str, data: ConicData) -> tuple[str, Attempt, np.ndarray | None]:
     """One solver on the conic data itself (:mod:`._backends`): (status, attempt, x or None)."""
     raise_if_pending()

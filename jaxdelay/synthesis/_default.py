@@ -166,8 +166,8 @@ class _Descent:
         if cert is None and g_try < self.g_prev * (1 - RTOL_STEP):
             # near the LMI's boundary: ``analyze`` at a γ just above the step's (a margin SDP)
             r = analyze(self.plant, F, self.h_max, self.d, gamma=g_try, refine=False, chain=list(solvers.DESIGN_CHAIN))
-            # each SDP of the design chain starts with one Clarabel attempt (SCS only follows one)
-            self.solves.add(r.attempts, sdp=sum(a.solver == "CLARABEL" for a in r.attempts))
+            # each SDP of the design chain starts with one Clarabel or CVXOPT attempt (SCS only follows one)
+            self.solves.add(r.attempts, sdp=solvers.sdp_starts(r.attempts))
             cert = r.certificate
         if cert is None or not cert.gamma < self.g_prev:
             return new, False, status
