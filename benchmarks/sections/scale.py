@@ -11,9 +11,9 @@ hold k). Rows ``design SOF`` (n = 8 and 16 unless ``--sizes`` says otherwise): a
 (``Descent(max_iter=3, starts=1, explore=False)``) with the size rule against the same design with
 ``JAXDELAY_SDP_SOLVER=clarabel`` (the baseline), with the γ each certified.
 
-Orders: ``--quick`` 4, 8; default 4, 8, 12, 16 (Wirtinger up to 12); ``--sizes 4,8,12,16,24`` (plant orders,
-every value ≤ 64) runs those, Wirtinger up to :data:`WIRTINGER_MAX_N` (its SDPs grow as ~n^6), the baseline
-up to :data:`BASELINE_MAX_N` (Wirtinger 12: at 16 Clarabel takes 35–47 s an iteration, issue 28). Run it alone: ``jaxdelay bench --section scale --sizes 4,8,12,16,24``.
+Orders: ``--quick`` 4, 8; default 4, 8, 12, 16; ``--sizes 4,8,12,16,24`` (plant orders, every value ≤ 64) runs
+those; Wirtinger up to :data:`WIRTINGER_MAX_N` (its SDPs grow as ~n^6), the baseline up to
+:data:`BASELINE_MAX_N`. ``$JAXDELAY_BENCH_ROWS``: a file that receives each row as a JSON line as it comes. Run it alone: ``jaxdelay bench --section scale --sizes 4,8,12,16,24``.
 """
 from __future__ import annotations
 
@@ -99,7 +99,7 @@ def _rss() -> int:
         return 0
 
 
-WIRTINGER_MAX_N = 16
+WIRTINGER_MAX_N = 12   # at 16 CVXOPT takes ~5 minutes here (1825 unknowns, four blocks of order 98)
 BASELINE_MAX_N = {"paper": 32, "wirtinger": 12}   # beyond, the baseline's Clarabel solve takes over 20 minutes here
 DESIGN_ORDERS = (8, 16)
 
@@ -209,10 +209,28 @@ def _design_rows(orders):
                "note": f"size rule: {g(ra)}, {pa / 2 ** 20:.0f} MiB; Clarabel: {g(rb)}, {pb / 2 ** 20:.0f} MiB"}
 
 
+def _logged(rows):
+    """The rows, each also appended as a JSON line to ``$JAXDELAY_BENCH_ROWS`` when set (a long run's rows survive
+    its interruption)."""
+    import json
+
+    path = os.environ.get("JAXDELAY_BENCH_ROWS")
+    for row in rows:
+        if path:
+            with open(path, "a") as f:
+                f.write(json.dumps(row, default=str) + "\n")
+        yield row
+
+
 def run(sizes, quick):
+    yield from _logged(_run(sizes, quick))
+
+
+def _run(sizes, quick):
     orders = _orders(sizes, quick)
     explicit = bool(sizes) and max(sizes) <= 64
-    for condition, cap in (("paper", None), ("wirtinger", WIRTINGER_MAX_N if explicit else 12)):
+    design = [n for n in orders if n in DESIGN_ORDERS] if explicit else ([8] if quick else [8, 16])
+    for condition, cap in (("paper", None), ("wirtinger", WIRTINGER_MAX_N)):
         rows = []
         for row in _analysis_rows([n for n in orders if cap is None or n <= cap], condition):
             rows.append(row)
@@ -223,8 +241,8 @@ def run(sizes, quick):
             yield {"function": f"growth exponent {condition}", "size": f"{min(span)}-{max(span)}", "jax_s": kp,
                    "loop_s": kb, "loop_ratio": None, "note": f"time ∝ n^k fitted on n = {span}: package k = {kp:.2f}, "
                                                              f"baseline k = {kb:.2f} (jax s / loop s hold k)"}
-    design = [n for n in orders if n in DESIGN_ORDERS] if explicit else ([8] if quick else [8, 16])
-    yield from _design_rows(design)
+        if condition == "paper":   # the designs before Wirtinger's long rows
+            yield from _design_rows(design)
 
 
 def markdown(rows) -> str:

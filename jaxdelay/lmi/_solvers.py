@@ -301,9 +301,10 @@ def _direct(name: str, data: ConicData) -> tuple[str, Attempt, np.ndarray | None
 def solve_data(data: ConicData, chain: list[str] | None, fallback, lead: str | None = None
                ) -> tuple[str, list[Attempt], np.ndarray | None]:
     """Solve conic data: the solver :func:`lead_solver` picks by size (CVXOPT or Clarabel, directly on the data:
-    no modelling layer, nothing to canonicalise) when Clarabel is first in ``chain``; after CVXOPT fails
-    (no clean status), Clarabel on the same data; when that is not clean either, the whole chain (Clarabel included: a
-    different statement can succeed where the data failed) on ``fallback()`` = (a cvxpy statement of the
+    no modelling layer, nothing to canonicalise) when Clarabel is first in ``chain``. A CVXOPT point is returned
+    whatever its status (the verifier decides; :func:`jaxdelay.lmi._fixed_gain.solve_fixed_gain` solves again with
+    Clarabel when it does not verify); after CVXOPT returned no point, Clarabel on the same data; when Clarabel
+    is not clean, the whole chain (Clarabel included: a different statement can succeed where the data failed) on ``fallback()`` = (a cvxpy statement of the
     same SDP, a function returning its point) (see :func:`solve`). ``lead`` overrides the size rule
     (``"CLARABEL"``: the fallback of a CVXOPT point that did not verify). Returns (status, attempts, point):
     x (the data's variables) from a direct solve, ``read()``'s value from the fallback, None when no point
@@ -317,7 +318,10 @@ def solve_data(data: ConicData, chain: list[str] | None, fallback, lead: str | N
         for name in dict.fromkeys([first, "CLARABEL"]):
             status, att, x = _direct(name, data)
             attempts.append(att)
-            if status in SOLUTION_PRESENT or status in INFEASIBLE:
+            if status in SOLUTION_PRESENT or status in INFEASIBLE or (name == "CVXOPT" and x is not None):
+                # CVXOPT's point with an inaccurate status goes to the verifier as it is (Wirtinger at n = 12:
+                # 'unknown' after 36 iterations, and it verifies); one that does not verify is solved again
+                # with Clarabel by the caller (solve_fixed_gain), where Clarabel's fallbacks take minutes
                 return status, attempts, x
             if x is not None and candidate is None:
                 candidate = (status, x)
