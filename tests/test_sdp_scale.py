@@ -232,3 +232,16 @@ def test_sdp_starts_counts_a_fallback_once():
     a = lambda name: _solvers.Attempt(name, "optimal", 0.0, 0.0)
     assert _solvers.sdp_starts([a("CVXOPT"), a("CLARABEL"), a("SCS")]) == 1
     assert _solvers.sdp_starts([a("CLARABEL"), a("SCS"), a("CVXOPT"), a("CVXOPT")]) == 3
+
+
+def test_bench_growth_exponent_and_table():
+    """The section's fit of time ∝ n^k over n = 8…24 (rows outside ignored) recovers k of exact power laws."""
+    from benchmarks.sections import scale
+
+    rows = [{"function": "analysis paper", "size": n, "jax_s": 2e-3 * n ** 3, "loop_s": 1e-4 * n ** 5}
+            for n in (4, 8, 12, 16, 24)]
+    rows[0]["jax_s"] = 100.0   # n = 4 is outside the fit
+    kp, kb = scale.growth(rows)
+    assert kp == pytest.approx(3.0, abs=1e-9) and kb == pytest.approx(5.0, abs=1e-9)
+    table = scale.markdown(rows + [{"function": "growth exponent paper", "size": "8-24", "jax_s": kp, "loop_s": kb}])
+    assert "| analysis paper | 24 |" in table and "k = 3.00" in table and "k = 5.00" in table
