@@ -8,7 +8,8 @@ the exact verifier; ``solver_s`` the solvers' own seconds), ``loop s`` the basel
 the start of its solve (MiB, sampled), γ of each and whether the exact verifier accepted it. Rows
 ``growth`` fit time ∝ n^k by least squares on log–log over the orders 8…24 present (``jax s``/``loop s``
 hold k). Rows ``design SOF`` (n = 8 and 16 unless ``--sizes`` says otherwise): a few descent iterations
-(``Descent(max_iter=3, starts=1, explore=False)``) with the size rule against the same design with
+(``Descent(max_iter=3, starts=1, explore=False)``, after an untimed one-iteration design that compiles the
+batched screens for the shape) with the size rule against the same design with
 ``JAXDELAY_SDP_SOLVER=clarabel`` (the baseline), with the γ each certified.
 
 Orders: ``--quick`` 4, 8; default 4, 8, 12, 16; ``--sizes 4,8,12,16,24`` (plant orders, every value ≤ 64) runs
@@ -186,6 +187,9 @@ def _design_rows(orders):
     for n in orders:
         plant, _, h_max, _ = scale_plant(n, "paper")
         out = {}
+        # untimed: the batched screens' compilation for this shape (else the first design timed pays it)
+        jd.design(jd.Problem(plant, jd.Static(), jd.DelayBounds(h_max=h_max)),
+                  method=jd.Descent(max_iter=1, starts=1, explore=False))
         for how in ("auto", "clarabel"):
             old = os.environ.get(SOLVER_SETTING)
             os.environ[SOLVER_SETTING] = how
