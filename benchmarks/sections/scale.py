@@ -1,0 +1,274 @@
+"""Bench section ``scale`` (issue 28): the fixed-gain analysis SDP and a short SOF design at plant orders up to 24.
+
+Rows ``analysis <condition>`` (plant order n in ``size``): ``jax s`` is the wall time of the package's
+``analyze`` (the solver the size rule picks, :func:`jaxdelay.lmi._solvers.lead_solver`, on conic data, and
+the exact verifier; ``solver_s`` the solvers' own seconds), ``loop s`` the baseline a user would write: the same SDP stated in cvxpy
+(``AnalysisProblem.problem``) solved by Clarabel through cvxpy, its point then verified the same way;
+``loop/jax`` the ratio. Extra keys: the solver and its iterations, the peak resident memory of each over
+the start of its solve (MiB, sampled), γ of each and whether the exact verifier accepted it. Rows
+``growth`` fit time ∝ n^k by least squares on log–log over the orders 8…24 present (``jax s``/``loop s``
+hold k). Rows ``design SOF`` (n = 8 and 16 unless ``--sizes`` says otherwise): a few descent iterations
+(``Descent(max_iter=3, starts=1, explore=False)``, after an untimed one-iteration design that compiles the
+batched screens for the shape) with the size rule against the same design with
+``JAXDELAY_SDP_SOLVER=clarabel`` (the baseline), with the γ each certified.
+
+Orders: ``--quick`` 4, 8; default 4, 8, 12, 16; ``--sizes 4,8,12,16,24`` (plant orders, every value ≤ 64) runs
+those; Wirtinger up to :data:`WIRTINGER_MAX_N` (its SDPs grow as ~n^6), the baseline up to
+:data:`BASELINE_MAX_N`. ``$JAXDELAY_BENCH_ROWS``: a file that receives each row as a JSON line as it comes. Run it alone: ``jaxdelay bench --section scale --sizes 4,8,12,16,24``.
+"""
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+
+import numpy as np
+
+TITLE = "SDP scale (issue 28): analysis at n = 4…24 and SOF design at n = 8, 16, the package's solver choice vs Clarabel"
+
+
+def scale_plant(n: int, condition: str = "paper", seed: int = 0):
+    """(plant, F, h_max, Condition): a random 2-vertex plant of order n (one input, two measurements,
+    q = r = 1), open-loop stable with margin 1 and a delayed term of norm ~0.3, the zero gain and
+    h_max = 0.3: an analysis far inside the feasible set, so that solvers are compared on speed."""
+    from jaxdelay._system import make_system
+    from jaxdelay.lmi.conditions import get_condition
+
+    rng = np.random.default_rng(seed)
+    verts = []
+    for _ in range(2):
+        A = rng.normal(size=(n, n)) / np.sqrt(n)
+        A -= (np.linalg.eigvals(A).real.max() + 1.0) * np.eye(n)
+        verts.append({"A": A, "Ah": 0.3 * rng.normal(size=(n, n)) / np.sqrt(n)})
+    plant = make_system(Bw=rng.normal(size=(n, 1)), Bu=rng.normal(size=(n, 1)), Cz=rng.normal(size=(1, n)) / np.sqrt(n),
+                        Cy=rng.normal(size=(2, n)), vertices=verts, **verts[0])
+    cond = get_condition(None if condition == "paper" else condition, dof=False, d=None)
+    return plant, np.zeros((1, 2)), 0.3, cond
+
+
+def analysis_data(plant, F, h_max, cond, eps=None):
+    """(FixedGainData, ConicData) of the fixed-gain SDP, as the package states it."""
+    from jaxdelay.lmi._builders import EPS
+    from jaxdelay.lmi._conic import FixedGainData
+    from jaxdelay.lmi.conditions import NUMPY
+
+    fg = FixedGainData(plant, cond, EPS if eps is None else eps)
+    return fg, fg.data(F, cond.coefficients(h_max, None, NUMPY))
+
+
+def verify_point(plant, F, h_max, cond, fg, x):
+    """(verified, γ) of the solver's coordinates ``x`` through the package's certify step."""
+    from jaxdelay.certificate import sof_controller
+    from jaxdelay.lmi._certify import certify_values
+
+    if x is None:
+        return False, None
+    mats, g2 = fg.unpack(x)
+    cert, _, _ = certify_values(plant, sof_controller(F), dict(mats, gamma2=g2), h_max, None, None, cond)
+    return cert is not None, None if cert is None else cert.gamma
+
+
+class PeakRSS:
+    """Peak resident memory over the start of a ``with`` block, sampled every 5 ms from /proc (native
+    solvers allocate outside Python's tracemalloc)."""
+
+    def __enter__(self):
+        self.base = self.peak_abs = _rss()
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._watch, daemon=True)
+        self._t.start()
+        return self
+
+    def _watch(self):
+        while not self._stop.wait(0.005):
+            self.peak_abs = max(self.peak_abs, _rss())
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._t.join()
+        self.peak_abs = max(self.peak_abs, _rss())
+        self.peak = self.peak_abs - self.base
+        return False
+
+
+def _rss() -> int:
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except OSError:
+        return 0
+
+
+WIRTINGER_MAX_N = 12   # at 16 CVXOPT takes ~5 minutes here (1825 unknowns, four blocks of order 98)
+BASELINE_MAX_N = {"paper": 32, "wirtinger": 12}   # beyond, the baseline's Clarabel solve takes over 20 minutes here
+DESIGN_ORDERS = (8, 16)
+
+
+def _orders(sizes, quick):
+    if sizes and max(sizes) <= 64:
+        return sorted(set(int(n) for n in sizes))
+    return [4, 8] if quick else [4, 8, 12, 16]
+
+
+def _baseline(plant, F, h_max, cond):
+    """(wall s, status, γ certified or None, peak bytes, γ solver, Clarabel's own s) of the cvxpy statement solved
+    by Clarabel (the wall time is cvxpy's solve: canonicalisation and Clarabel, not the verification after it)."""
+    import cvxpy as cp
+
+    from jaxdelay.certificate import sof_controller
+    from jaxdelay.lmi._builders import AnalysisProblem
+    from jaxdelay.lmi._certify import certify_values
+
+    prob = AnalysisProblem(plant, cond)
+    with PeakRSS() as mem:
+        t0 = time.perf_counter()
+        problem = prob._loaded(F, h_max, None)
+        try:
+            problem.solve(solver=cp.CLARABEL)
+            status = problem.status
+            solver_s = problem.solver_stats.solve_time
+        except cp.error.SolverError as e:
+            status, solver_s = f"solver_error: {str(e)[:60]}", None
+        wall = time.perf_counter() - t0
+    vals = prob._read(F).values()
+    cert = None
+    if vals.get("gamma2") is not None:
+        cert = certify_values(plant, sof_controller(F), vals, h_max, None, None, cond)[0]
+    g = vals.get("gamma2")
+    return (wall, status, None if cert is None else cert.gamma, mem.peak, None if g is None else float(np.sqrt(max(g, 0))),
+            solver_s)
+
+
+def _analysis_rows(orders, condition):
+    from jaxdelay.lmi.analysis import analyze
+
+    for n in orders:
+        plant, F, h_max, cond = scale_plant(n, condition)
+        with PeakRSS() as mem:
+            t0 = time.perf_counter()
+            r = analyze(plant, F, h_max, condition=cond)
+            wall = time.perf_counter() - t0
+        lead = r.attempts[0] if r.attempts else None
+        if n <= BASELINE_MAX_N[condition]:
+            bw, bstatus, bgamma, bpeak, bg_solver, bsolver_s = _baseline(plant, F, h_max, cond)
+        else:
+            bw, bstatus, bgamma, bpeak, bg_solver, bsolver_s = None, "not run (over BASELINE_MAX_N)", None, 0, None, None
+        solver_s = sum(a.solve_time for a in r.attempts if math.isfinite(a.solve_time))
+        yield {"function": f"analysis {condition}", "size": n, "jax_s": wall, "loop_s": bw,
+               "solver": lead.solver if lead else None, "iterations": lead.iterations if lead else None,
+               "solves": len(r.attempts), "solver_s": solver_s, "baseline_solver_s": bsolver_s, "peak_MiB": mem.peak / 2 ** 20, "baseline_peak_MiB": bpeak / 2 ** 20,
+               "certified": r.certified, "gamma": r.gamma, "baseline_status": bstatus, "baseline_gamma": bgamma, "baseline_gamma_solver": bg_solver,
+               "note": _note(lead, r, mem.peak, bw, bstatus, bgamma, bpeak) + f"; solver s {solver_s:.3g}"
+                       + ("" if bsolver_s is None else f" vs {bsolver_s:.3g}")}
+
+
+def _note(lead, r, peak, bw, bstatus, bgamma, bpeak) -> str:
+    cert = lambda g: f"certified γ {g:.6g}" if g else "NOT certified"
+    out = f"{lead.solver if lead else '-'} {lead.iterations if lead else '-'} it, {cert(r.gamma)}, {peak / 2 ** 20:.0f} MiB"
+    if bw is None:
+        return out + f"; baseline {bstatus}"
+    return out + f"; baseline Clarabel/cvxpy {bstatus}, {cert(bgamma)}, {bpeak / 2 ** 20:.0f} MiB"
+
+def growth(rows, lo=8, hi=24):
+    """(k_package, k_baseline): slopes of log time on log n over the rows with lo ≤ n ≤ hi (None below 2 orders)."""
+    pts = [r for r in rows if lo <= r["size"] <= hi and r["jax_s"] and r["loop_s"]]
+    if len(pts) < 2:
+        return None, None
+    x = np.log([r["size"] for r in pts])
+    fit = lambda key: float(np.polyfit(x, np.log([r[key] for r in pts]), 1)[0])
+    return fit("jax_s"), fit("loop_s")
+
+
+def _design_rows(orders):
+    import jaxdelay as jd
+    from jaxdelay.lmi._solvers import SOLVER_SETTING
+
+    for n in orders:
+        plant, _, h_max, _ = scale_plant(n, "paper")
+        out = {}
+        # untimed: the batched screens' compilation for this shape (else the first design timed pays it)
+        jd.design(jd.Problem(plant, jd.Static(), jd.DelayBounds(h_max=h_max)),
+                  method=jd.Descent(max_iter=1, starts=1, explore=False))
+        for how in ("auto", "clarabel"):
+            old = os.environ.get(SOLVER_SETTING)
+            os.environ[SOLVER_SETTING] = how
+            try:
+                problem = jd.Problem(plant, jd.Static(), jd.DelayBounds(h_max=h_max))
+                with PeakRSS() as mem:
+                    t0 = time.perf_counter()
+                    r = jd.design(problem, method=jd.Descent(max_iter=3, starts=1, explore=False))
+                    wall = time.perf_counter() - t0
+                out[how] = (wall, r, mem.peak)
+            finally:
+                if old is None:
+                    os.environ.pop(SOLVER_SETTING, None)
+                else:
+                    os.environ[SOLVER_SETTING] = old
+        (wa, ra, pa), (wb, rb, pb) = out["auto"], out["clarabel"]
+        g = lambda r: f"γ {r.gamma:.6g} certified" if r.certified else "not certified"
+        yield {"function": "design SOF paper (3 it)", "size": n, "jax_s": wa, "loop_s": wb, "certified": ra.certified,
+               "gamma": ra.gamma if ra.certified else None, "baseline_gamma": rb.gamma if rb.certified else None,
+               "peak_MiB": pa / 2 ** 20, "baseline_peak_MiB": pb / 2 ** 20,
+               "note": f"size rule: {g(ra)}, {pa / 2 ** 20:.0f} MiB; Clarabel: {g(rb)}, {pb / 2 ** 20:.0f} MiB"}
+
+
+def _logged(rows):
+    """The rows, each also appended as a JSON line to ``$JAXDELAY_BENCH_ROWS`` when set (a long run's rows survive
+    its interruption)."""
+    import json
+
+    path = os.environ.get("JAXDELAY_BENCH_ROWS")
+    for row in rows:
+        if path:
+            with open(path, "a") as f:
+                f.write(json.dumps(row, default=str) + "\n")
+        yield row
+
+
+def run(sizes, quick):
+    yield from _logged(_run(sizes, quick))
+
+
+def _run(sizes, quick):
+    orders = _orders(sizes, quick)
+    explicit = bool(sizes) and max(sizes) <= 64
+    design = [n for n in orders if n in DESIGN_ORDERS] if explicit else ([8] if quick else [8, 16])
+    for condition, cap in (("paper", None), ("wirtinger", WIRTINGER_MAX_N)):
+        rows = []
+        for row in _analysis_rows([n for n in orders if cap is None or n <= cap], condition):
+            rows.append(row)
+            yield row
+        kp, kb = growth(rows)
+        if kp is not None:
+            span = [r["size"] for r in rows if 8 <= r["size"] <= 24]
+            yield {"function": f"growth exponent {condition}", "size": f"{min(span)}-{max(span)}", "jax_s": kp,
+                   "loop_s": kb, "loop_ratio": None, "note": f"time ∝ n^k fitted on n = {span}: package k = {kp:.2f}, "
+                                                             f"baseline k = {kb:.2f} (jax s / loop s hold k)"}
+        if condition == "paper":   # the designs before Wirtinger's long rows
+            yield from _design_rows(design)
+
+
+def markdown(rows) -> str:
+    """The section's table: the package against the baseline, with solver seconds, iterations, memory and γ."""
+    f = lambda x, spec=".3g": "-" if x is None else format(x, spec)
+    out = ["| row | n | package s | its solver s | solver, iterations | peak MiB | baseline s | Clarabel s | "
+           "peak MiB | baseline / package | certified γ (package / baseline) |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r["function"].startswith("growth"):
+            out.append(f"| {r['function']} | {r['size']} | k = {f(r['jax_s'], '.2f')} | | | | k = {f(r['loop_s'], '.2f')} "
+                       f"| | | | |")
+            continue
+        ratio = r["loop_s"] / r["jax_s"] if r.get("loop_s") and r.get("jax_s") else None
+        solver = "" if r.get("solver") is None else f"{r['solver']}, {r.get('iterations')}"
+        out.append(f"| {r['function']} | {r['size']} | {f(r['jax_s'])} | {f(r.get('solver_s'))} | {solver} | "
+                   f"{f(r.get('peak_MiB'), '.0f')} | {f(r.get('loop_s'))} | {f(r.get('baseline_solver_s'))} | "
+                   f"{f(r.get('baseline_peak_MiB'), '.0f') if r.get('loop_s') else '-'} | {f(ratio, '.1f')} | "
+                   f"{f(r.get('gamma'), '.6g')} / {f(r.get('baseline_gamma'), '.6g')} |")
+    out += ["", "Package: `analyze` (the size rule's solver on conic data, then the exact verifier; its solver's own "
+                "seconds apart) or `design` with the size rule. Baseline: the same SDP stated in cvxpy, solved by "
+                "Clarabel through cvxpy (its wall: canonicalisation and solve; its point verified after, untimed), "
+                "or the same design with `JAXDELAY_SDP_SOLVER=clarabel`. Peak MiB: resident memory over the start "
+                "of each, sampled every 5 ms. γ: certified by the exact verifier, `-` when not."]
+    return "\n".join(out)
