@@ -7,7 +7,6 @@ import pytest
 
 from jaxdelay import _defaults
 from jaxdelay.errors import InputError
-from jaxdelay._system import make_system
 from jaxdelay.lmi import _backends, _solvers
 from jaxdelay.lmi._conic import FixedGainData, sdp_shape
 from jaxdelay.lmi.analysis import analyze, max_h
@@ -17,16 +16,11 @@ CUT = _defaults.SDP_CVXOPT_FROM_CONE
 
 
 def plant(n=3, seed=1):
-    """A 2-vertex plant, open-loop stable with margin 1, small delayed term: the zero gain's analysis at
-    h_max = 0.3 is far inside the feasible set (γ is set by the plant, not by a boundary)."""
-    rng = np.random.default_rng(seed)
-    verts = []
-    for _ in range(2):
-        A = rng.normal(size=(n, n)) / np.sqrt(n)
-        A -= (np.linalg.eigvals(A).real.max() + 1.0) * np.eye(n)
-        verts.append({"A": A, "Ah": 0.3 * rng.normal(size=(n, n)) / np.sqrt(n)})
-    return make_system(Bw=rng.normal(size=(n, 1)), Bu=rng.normal(size=(n, 1)), Cz=rng.normal(size=(1, n)) / np.sqrt(n),
-                       Cy=rng.normal(size=(2, n)), vertices=verts, **verts[0])
+    """The bench section's 2-vertex plant (open-loop stable with margin 1, small delayed term): the zero gain's
+    analysis at h_max = 0.3 is far inside the feasible set (γ is set by the plant, not by a boundary)."""
+    from benchmarks.sections.scale import scale_plant
+
+    return scale_plant(n, seed=seed)[0]
 
 
 F0 = np.zeros((1, 2))

@@ -342,6 +342,21 @@ def lift_two_sided(lk: dict, N: int, h_max: float, delta: float) -> dict:
     return out
 
 
+def window_coefficients(cond, h_max, d, ops) -> dict:
+    """The scalar coefficients of a split-window condition (Bessel–Legendre, free-matrix): 1/h, 1/h², 1 − d, and
+    for the two-sided form 1 − d_min and ḣ/h at both rate bounds."""
+    h = ops.num(h_max)
+    coef = {"h_inv": 1 / h, "h_inv2": 1 / (h * h)}
+    if cond.rate_bound:
+        coef["one_minus_d"] = 1 - ops.num(d)
+    if cond.two_sided:
+        dm, dd = ops.num(cond.d_min), ops.num(d)
+        coef["one_minus_d_min"] = 1 - dm
+        coef["hdot_h_inv_d"] = dd / h
+        coef["hdot_h_inv_d_min"] = dm / h
+    return coef
+
+
 def split_two_sided(lk: dict, N: int, h_max: float, delta: float) -> dict:
     """A one-sided order-N certificate's LK matrices (floats, N ≤ 1) as the two-sided form's: P over
     [x; α a_0; (1−α) b_0] is T'P T + δ h_M K'SK, where T sums the two split blocks back into ν_0 and
@@ -418,16 +433,7 @@ class BesselLegendreCondition(Condition):
         return tuple(out)
 
     def coefficients(self, h_max, d, ops):
-        h = ops.num(h_max)
-        coef = {"h_inv": 1 / h, "h_inv2": 1 / (h * h)}
-        if self.rate_bound:
-            coef["one_minus_d"] = 1 - ops.num(d)
-        if self.two_sided:
-            dm, dd = ops.num(self.d_min), ops.num(d)
-            coef["one_minus_d_min"] = 1 - dm
-            coef["hdot_h_inv_d"] = dd / h
-            coef["hdot_h_inv_d_min"] = dm / h
-        return coef
+        return window_coefficients(self, h_max, d, ops)
 
     def coefficient_signs(self):
         return {"h_inv": True, "h_inv2": True, "one_minus_d": False}

@@ -65,7 +65,7 @@ import numpy as np
 
 from ._base import Condition, LKVar, _with_rate_terms, register
 from ._ops import NUMPY
-from .bessel_legendre import _Layout, bl_matrix, split_two_sided
+from .bessel_legendre import _Layout, bl_matrix, split_two_sided, window_coefficients
 
 
 def _he(A):
@@ -172,16 +172,7 @@ class FreeMatrixCondition(Condition):
         return (LKVar("P", 2, 2),) + ((LKVar("Q"),) if self.rate_bound else ()) + (LKVar("R"), LKVar("S")) + free
 
     def coefficients(self, h_max, d, ops):
-        h = ops.num(h_max)
-        coef = {"h_inv": 1 / h, "h_inv2": 1 / (h * h)}
-        if self.rate_bound:
-            coef["one_minus_d"] = 1 - ops.num(d)
-        if self.two_sided:
-            dm, dd = ops.num(self.d_min), ops.num(d)
-            coef["one_minus_d_min"] = 1 - dm
-            coef["hdot_h_inv_d"] = dd / h
-            coef["hdot_h_inv_d_min"] = dm / h
-        return coef
+        return window_coefficients(self, h_max, d, ops)
 
     def coefficient_signs(self):
         return {"h_inv": True, "h_inv2": True, "one_minus_d": False}
