@@ -69,7 +69,7 @@ def main(argv=None):
     import jax
     jax.config.update("jax_enable_x64", True)
     import jaxdelay as jd
-    from jaxdelay.bench.synthesis import own_cases
+    from benchmarks.sections.synthesis import own_cases
 
     cases = {name: (h, d) for name, h, d in own_cases()}
     names = a.plants or list(cases)
