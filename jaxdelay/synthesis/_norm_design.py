@@ -53,6 +53,7 @@ DENSE_GRID = 240      # fixed frequency grid (plant scale) merged into every eva
 # scale (see _shifted), so that its minimiser keeps every root left of −σ. Without it the minimiser of
 # Example 3 (n_c = 2) parks a mode at −0.07 ± 5.23j (norm 0.402) that no LK certificate at h_max 0.5 covers.
 MARGIN = 0.05
+TIE_RTOL = 1e-3  # end values of the small-gain objective this close count as a tie (broken by the constant-delay norm)
 SMALL_GAIN_ROUNDS = 4  # runs of the small-gain objective, each at the level the last one reached
 
 
@@ -610,7 +611,7 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
 def _optimise(obj: _Objective, scored, rows: list, max_iter: int, restarts: int, progress=None):
     """BFGS from each scored start (a row (origin, f₀, f) each, appended to ``rows``): the best
     (x, f, origin) with finite f, or None."""
-    best = None
+    ends = []
     what = "small-gain norm" if obj.robust else "constant-delay norm"
     for k, (origin, F0, f0) in enumerate(scored):
         x, f = bfgs_max(obj, F0.ravel(), max_iter=max_iter, restarts=restarts, stable=obj.stable, bundle=obj.bundle)
@@ -618,9 +619,17 @@ def _optimise(obj: _Objective, scored, rows: list, max_iter: int, restarts: int,
         if progress is not None:
             progress({"iteration": obj.count, "phase": f"norm design, start {k + 1}/{len(scored)}: {what} "
                                                        f"{f0:.4g} -> {f:.4g} (not certified)"})
-        if math.isfinite(f) and (best is None or f < best[1]):
-            best = (x, f, origin)
-    return best
+        if math.isfinite(f):
+            ends.append((x, f, origin))
+    if not ends:
+        return None
+    fmin = min(e[1] for e in ends)
+    ties = [e for e in ends if e[1] <= fmin * (1 + TIE_RTOL)]
+    if not obj.robust or len(ties) == 1:
+        return min(ends, key=lambda e: e[1])
+    # the small-gain value is flat (Example 2, n_c = 2: 5 of 6 starts end at 1.994, their certified γ after the
+    # descent 1.9615 to 1.9753): among its ties, the smallest constant-delay norm (the controller's own floor)
+    return min(ties, key=lambda e: obj.fine_norm(e[0]))
 
 
 def _candidates(system: System, nc: int, static_gains: list, starts, seed: int):
