@@ -25,6 +25,7 @@ SHA-256 of the payload) and the serialized export.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import os
@@ -60,6 +61,26 @@ def clear() -> None:
     """Forget the functions loaded in this process (the files stay)."""
     with _lock:
         _calls.clear()
+
+
+@contextlib.contextmanager
+def suspended():
+    """Inside the block, cached functions run their plain ``jax.jit`` (nothing read or written), and every
+    trace is fresh: JAX's caches and this module's loaded calls are emptied on entry and on exit. For a
+    baseline traced differently from what the cache holds (``jaxdelay.batched.lapack.unrouted``)."""
+    import jax
+
+    global _dir
+    old = _dir
+    clear()
+    jax.clear_caches()
+    _dir = None
+    try:
+        yield
+    finally:
+        _dir = old
+        clear()
+        jax.clear_caches()
 
 
 def cache_dir() -> str | None:

@@ -132,3 +132,16 @@ def test_routed_derivatives_equal_jax_s_in_both_modes_and_under_vmap():
     j2 = jax.jvp(jax.vmap(ref), (a,), (t,))[1]
     np.testing.assert_allclose(j1, j2, rtol=1e-7, atol=1e-8)
     _assert_inline(_calls(jax.vmap(jax.value_and_grad(ours)), a))
+
+
+def test_the_bench_baseline_is_really_unrouted_and_leaves_no_trace():
+    """``unrouted()`` (the bench's baseline) must not reuse a routed trace of a jitted function, nor leave
+    its own behind: the same call lowers with the whole batch inside the block and routed after it."""
+    A, Ah, *_ = _stack(4, k=1000)
+    h = np.full(1000, 0.3)
+    f = lambda A, Ah, h: spectral_abscissa(A, Ah, h)
+    _assert_inline(_calls(f, A, Ah, h))
+    with lapack.unrouted():
+        with pytest.raises(AssertionError):
+            _assert_inline(_calls(f, A, Ah, h))
+    _assert_inline(_calls(f, A, Ah, h))

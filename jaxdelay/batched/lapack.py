@@ -29,6 +29,9 @@ import re
 import jax
 import jax.numpy as jnp
 from jax.custom_batching import custom_vmap
+
+from .. import _aot
+
 #: jaxlib 0.10's ``kMinWorkPerTask``: a batch estimated below this many flops runs on the calling thread.
 INLINE_WORK = 200_000
 #: Route on the CPU (the default). ``jaxdelay bench --section lapack_routing`` switches it off, through
@@ -57,11 +60,16 @@ def inline_batch(shape, cplx: bool = True, svd: bool = False) -> int:
 
 @contextlib.contextmanager
 def unrouted():
-    """Trace the batched LAPACK calls unrouted inside the block (the benchmark's baseline; it can hang)."""
+    """Trace the batched LAPACK calls unrouted inside the block (the benchmark's baseline; it can hang).
+
+    Every trace inside is fresh and nothing goes to or comes from the export cache (:func:`jaxdelay._aot.suspended`),
+    so no program traced here is reused outside, nor a routed one inside.
+    """
     global ROUTE
     old, ROUTE = ROUTE, False
     try:
-        yield
+        with _aot.suspended():
+            yield
     finally:
         ROUTE = old
 
