@@ -13,6 +13,8 @@ hang (the deadlock), so run it with ``PJRT_NPROC=4`` when timing on 2 cores.
 """
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
 from .. import timed
@@ -28,12 +30,9 @@ def _timed_jit(fn, args, route: bool):
     from jaxdelay.batched import lapack
 
     f = jax.jit(lambda *a: fn(*a))            # a new wrapper: traced now, with or without the routing
-    if route:
-        timed(f, *args)
+    with contextlib.nullcontext() if route else lapack.unrouted():
+        timed(f, *args)                       # compile
         return timed(f, *args, repeat=2)
-    with lapack.unrouted():
-        timed(f, *args)
-    return timed(f, *args, repeat=2)
 
 
 def run(sizes, quick, count=None):

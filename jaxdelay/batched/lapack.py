@@ -84,13 +84,10 @@ def _pieces(fn, xs, svd: bool):
         return fn(*xs)
     flat = tuple(jnp.broadcast_to(x, lead + x.shape[-2:]).reshape((count,) + x.shape[-2:]) for x in xs)
 
-    def whole(*stacks):
-        return fn(*stacks)
-
     def pieces(*stacks):
         return jax.lax.map(lambda t: fn(*t), stacks, batch_size=size)
 
-    out = jax.lax.platform_dependent(*flat, cpu=pieces, default=whole)
+    out = jax.lax.platform_dependent(*flat, cpu=pieces, default=fn)
     return jax.tree.map(lambda y: y.reshape(lead + y.shape[1:]), out)
 
 
@@ -198,11 +195,9 @@ def _solve_jvp(primals, tangents):
     return X, Minv @ (dR - dM @ X).astype(X.dtype)
 
 
+@jax.custom_jvp
 def _singular_values(M):
     return call(lambda X: jnp.linalg.svd(X, compute_uv=False), M, svd=True)
-
-
-_singular_values = jax.custom_jvp(_singular_values)
 
 
 @_singular_values.defjvp

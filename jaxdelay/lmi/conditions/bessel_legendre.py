@@ -357,6 +357,15 @@ def window_coefficients(cond, h_max, d, ops) -> dict:
     return coef
 
 
+def window_positive(cond, lk) -> list:
+    """The positivity blocks of a split-window condition's functional: its positive variables, and for the
+    two-sided form V ≥ 0 on both windows, ∫_{t−h(t)}^t x'(Q + R)x + ∫_{t−h_M}^{t−h(t)} x'(Q₂ + R)x."""
+    out = [(v.name, lk[v.name]) for v in cond.variables() if v.positive]
+    if cond.two_sided:
+        out += [("Q+R", lk["Q"] + lk["R"]), ("Q2+R", lk["Q2"] + lk["R"])]
+    return out
+
+
 def split_two_sided(lk: dict, N: int, h_max: float, delta: float) -> dict:
     """A one-sided order-N certificate's LK matrices (floats, N ≤ 1) as the two-sided form's: P over
     [x; α a_0; (1−α) b_0] is T'P T + δ h_M K'SK, where T sums the two split blocks back into ν_0 and
@@ -439,10 +448,7 @@ class BesselLegendreCondition(Condition):
         return {"h_inv": True, "h_inv2": True, "one_minus_d": False}
 
     def positive(self, lk, ops):
-        out = [(v.name, lk[v.name]) for v in self.variables() if v.positive]
-        if self.two_sided:  # V ≥ 0: ∫_{t−h(t)}^t x'(Q + R)x + ∫_{t−h_M}^{t−h(t)} x'(Q₂ + R)x
-            out += [("Q+R", lk["Q"] + lk["R"]), ("Q2+R", lk["Q2"] + lk["R"])]
-        return out + [("RCC", rcc_matrix(self.order, lk["S"], lk["X"], ops))]
+        return window_positive(self, lk) + [("RCC", rcc_matrix(self.order, lk["S"], lk["X"], ops))]
 
     def level(self):
         return self.order

@@ -65,7 +65,7 @@ import numpy as np
 
 from ._base import Condition, LKVar, _with_rate_terms, register
 from ._ops import NUMPY
-from .bessel_legendre import _Layout, bl_matrix, split_two_sided, window_coefficients
+from .bessel_legendre import _Layout, bl_matrix, split_two_sided, window_coefficients, window_positive
 
 
 def _he(A):
@@ -178,10 +178,7 @@ class FreeMatrixCondition(Condition):
         return {"h_inv": True, "h_inv2": True, "one_minus_d": False}
 
     def positive(self, lk, ops):
-        out = [(v.name, lk[v.name]) for v in self.variables() if v.positive]
-        if self.two_sided:  # V ≥ 0: ∫_{I_a} x'(Q + R)x + ∫_{I_b} x'(Q₂ + R)x
-            out += [("Q+R", lk["Q"] + lk["R"]), ("Q2+R", lk["Q2"] + lk["R"])]
-        return out + [("Psi_a", psi(lk["Za"], lk["Na"], lk["S"], ops)), ("Psi_b", psi(lk["Zb"], lk["Nb"], lk["S"], ops))]
+        return window_positive(self, lk) + [("Psi_a", psi(lk["Za"], lk["Na"], lk["S"], ops)), ("Psi_b", psi(lk["Zb"], lk["Nb"], lk["S"], ops))]
 
     def corners(self) -> tuple[tuple[int, str | None], ...]:
         """The (α, ḣ) points checked: α ∈ {0, 1}, and ḣ ∈ {d_min, d} for the two-sided form.
