@@ -313,8 +313,16 @@ def test_the_program_runs_without_the_xla_eigen_pool_and_the_library_leaves_xla_
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXDELAY_XLA_MULTITHREAD", "PJRT_NPROC", "NPROC")}
     run = lambda argv, **extra: subprocess.run([sys.executable, "-c", probe.format(argv=argv)], capture_output=True,
                                                text=True, env={**env, **extra}, timeout=120).stdout.strip()
-    assert run("/usr/bin/jaxdelay") == "--xla_cpu_multi_thread_eigen=false -"
+    from jaxdelay import _xla
+
+    emitters = " --xla_cpu_use_fusion_emitters=false" if "use_fusion_emitters" in os.environ.get("XLA_FLAGS", "") else ""
+    assert run("/usr/bin/jaxdelay") == f"--xla_cpu_multi_thread_eigen=false{emitters} -"
     assert run("user_script.py") == "-"
-    assert run("/usr/bin/jaxdelay", XLA_FLAGS="--xla_cpu_multi_thread_eigen=true") == "--xla_cpu_multi_thread_eigen=true -"
-    assert run("/usr/bin/jaxdelay", PJRT_NPROC="3") == "--xla_cpu_multi_thread_eigen=false 3"
+    assert run("/usr/bin/jaxdelay", XLA_FLAGS="--xla_cpu_multi_thread_eigen=true") == (
+        f"--xla_cpu_multi_thread_eigen=true{emitters} -")
+    assert run("/usr/bin/jaxdelay", PJRT_NPROC="3") == f"--xla_cpu_multi_thread_eigen=false{emitters} 3"
+    both = "--xla_cpu_use_fusion_emitters=true --xla_cpu_multi_thread_eigen=true"
+    assert run("/usr/bin/jaxdelay", XLA_FLAGS=both) == f"{both} -"   # the user's settings win
+    assert _xla.jaxlib_knows("xla_cpu_multi_thread_eigen")           # a flag every jaxlib has is found
+    assert not _xla.jaxlib_knows("xla_cpu_no_such_flag_in_any_jaxlib")
     assert run("/usr/bin/jaxdelay", JAXDELAY_XLA_MULTITHREAD="1") == "-"

@@ -108,3 +108,41 @@ print(before, loaded, after, vals == again)
     assert loaded - before > 8 * 10                        # many mappings per executable
     assert after - before < (loaded - before) / 2          # most of them given back
     assert same == "True"
+
+
+def test_memory_release_keeps_the_executables_of_live_functions():
+    """What a compiled function adds to the resident memory sits mostly in JAX's staging caches and in the C heap:
+    trim_staging gives most of it back without unloading the function's executables (its calls compile nothing
+    again), and release_if_crowded acts on resident memory only above the bound it is given."""
+    code = """
+import jax, jax.numpy as jnp
+from jaxdelay import _aot, _xla
+g = jax.jit(lambda x: (jnp.tanh(x @ x.T + jnp.sin(x)) @ x).sum())
+xs = [jnp.ones((k, 3)) @ jnp.ones((3, k)) for k in range(2, 32)]
+g(xs[0]); _xla.trim_heap()
+base = _xla.resident_mib()
+vals = [float(g(x)) for x in xs]
+grown = _xla.resident_mib()
+print(_aot.release_if_crowded(1.0, resident_mib=1e9), _xla.trim_heap())
+size = g._cache_size()
+print(_aot.trim_staging())
+trimmed = _xla.resident_mib()
+again = [float(g(x)) for x in xs]
+print(base, grown, trimmed, size, g._cache_size(), vals == again)
+print(_aot.release_if_crowded(1.0, resident_mib=1.0), g._cache_size())
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    first, staged, counts, last = out.stdout.strip().split("\n")[-4:]
+    not_crowded, has_trim = first.split()
+    assert not_crowded == "False"                 # 1e9 MiB: nothing to do
+    if has_trim != "True" or staged != "True":
+        pytest.skip("no glibc malloc_trim or no jax._src.util.clear_all_caches here")
+    base, grown, trimmed, size, size_after, same = counts.split()
+    base, grown, trimmed = float(base), float(grown), float(trimmed)
+    assert grown - base > 30                       # 30 executables: several MiB each
+    assert trimmed - base < 0.6 * (grown - base)   # most of it given back
+    assert int(size) == int(size_after) >= 30        # every shape still compiled: nothing was unloaded
+    assert same == "True"
+    released, size_released = last.split()
+    assert released == "True" and int(size_released) == 0   # above 1 MiB: the executables go too
