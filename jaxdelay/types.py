@@ -705,6 +705,7 @@ class Stop(_StrEnum):
     BUDGET = "budget"
     TARGET = "target"
     REJECTED = "rejected"
+    STALLED = "stalled"
 
     @property
     def message(self) -> str:
@@ -718,4 +719,5 @@ _STOP_MESSAGE = {
     Stop.BUDGET: "stopped at the iteration budget",
     Stop.TARGET: "stopped: the requested γ was reached",
     Stop.REJECTED: "stalled: four steps in a row were rejected (no decrease found at any trust weight)",
+    Stop.STALLED: "stopped: the budget left could not lower γ by a quarter percent at the recent rate of decrease",
 }

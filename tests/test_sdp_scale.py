@@ -239,3 +239,32 @@ def test_bench_growth_exponent_and_table():
     assert kp == pytest.approx(3.0, abs=1e-9) and kb == pytest.approx(5.0, abs=1e-9)
     table = scale.markdown(rows + [{"function": "growth exponent paper", "size": "8-24", "jax_s": kp, "loop_s": kb}])
     assert "| analysis paper | 24 |" in table and "k = 3.00" in table and "k = 5.00" in table
+
+
+# ------------------------------------------------------------------------------------------ the design at large n
+
+def test_screen_batches_shrink_above_order_8():
+    """Up to n = 8 the start screen keeps its fixed batches (the paper's plants see no change); above, the batches
+    shrink with the n⁶ cost of a delay margin, never below 16 and 8 gains."""
+    from jaxdelay.batched import BATCH, HINF_BATCH, batch_sizes
+
+    assert all(batch_sizes(n) == (BATCH, HINF_BATCH) for n in (1, 2, 4, 8))
+    sizes = [batch_sizes(n) for n in (9, 12, 16, 32)]
+    assert sizes == sorted(sizes, reverse=True) and sizes[-1] == (16, 8) and sizes[0][0] < BATCH
+    assert all(k % 8 == 0 and kh % 8 == 0 for k, kh in sizes)
+
+
+def test_zero_delay_prefilter_matches_the_closed_loops():
+    """The large-plant screen's pre-filter: A_c + A_h,c Hurwitz at every vertex, against jaxdelay.closed_loop one
+    vertex and one gain at a time (NumPy eigenvalues); a non-finite gain is rejected."""
+    from jaxdelay import closed_loop
+    from jaxdelay.synthesis._start import _stable_at_zero
+
+    s = plant(5)
+    F = np.random.default_rng(0).normal(size=(40, 1, 2)) * 3
+    F[3, 0, 0] = np.nan
+    got = _stable_at_zero(s, F)
+    ref = [bool(np.all(np.isfinite(G))) and all(
+        np.linalg.eigvals(closed_loop(s.vertex(i), G).A + closed_loop(s.vertex(i), G).Ah).real.max() < 0
+        for i in range(s.n_vertices)) for G in F]
+    assert list(got) == ref and 0 < sum(ref) < len(ref)

@@ -1,4 +1,4 @@
-"""Bench section ``scale`` (issue 28): the fixed-gain analysis SDP and a short SOF design at plant orders up to 24.
+"""Bench section ``scale`` (issue 28): the fixed-gain analysis SDP at plant orders up to 24 and the default SOF design.
 
 Rows ``analysis <condition>`` (plant order n in ``size``): ``jax s`` is the wall time of the package's
 ``analyze`` (the solver the size rule picks, :func:`jaxdelay.lmi._solvers.lead_solver`, on conic data, and
@@ -7,14 +7,16 @@ the exact verifier; ``solver_s`` the solvers' own seconds), ``loop s`` the basel
 ``loop/jax`` the ratio. Extra keys: the solver and its iterations, the peak resident memory of each over
 the start of its solve (MiB, sampled), γ of each and whether the exact verifier accepted it. Rows
 ``growth`` fit time ∝ n^k by least squares on log–log over the orders 8…24 present (``jax s``/``loop s``
-hold k). Rows ``design SOF`` (n = 8 and 16 unless ``--sizes`` says otherwise): a few descent iterations
-(``Descent(max_iter=3, starts=1, explore=False)``, after an untimed one-iteration design that compiles the
-batched screens for the shape) with the size rule against the same design with
-``JAXDELAY_SDP_SOLVER=clarabel`` (the baseline), with the γ each certified.
+hold k). Rows ``design SOF`` (n = 8 and 16 unless ``--sizes`` says otherwise): the default design
+(``Descent()``, after the untimed compilation of its screens for the shape) with the size rule, against the same
+design with ``JAXDELAY_SDP_SOLVER=clarabel`` in a child process stopped after ``$JAXDELAY_BENCH_DESIGN_CAP_S``
+seconds (default 900; then its last descent γ, float-checked and not certified, is what it is compared with).
 
 Orders: ``--quick`` 4, 8; default 4, 8, 12, 16; ``--sizes 4,8,12,16,24`` (plant orders, every value ≤ 64) runs
 those; Wirtinger up to :data:`WIRTINGER_MAX_N` (its SDPs grow as ~n^6), the baseline up to
-:data:`BASELINE_MAX_N`. ``$JAXDELAY_BENCH_ROWS``: a file that receives each row as a JSON line as it comes. Run it alone: ``jaxdelay bench --section scale --sizes 4,8,12,16,24``.
+:data:`BASELINE_MAX_N`. ``$JAXDELAY_BENCH_SCALE_PARTS``: a comma list of ``paper``, ``design``, ``wirtinger``
+(default all). ``$JAXDELAY_BENCH_ROWS``: a file that receives each row as a JSON line as it comes. Run it alone:
+``jaxdelay bench --section scale --sizes 4,8,12,16,24``.
 """
 from __future__ import annotations
 
@@ -25,7 +27,7 @@ import time
 
 import numpy as np
 
-TITLE = "SDP scale (issue 28): analysis at n = 4…24 and SOF design at n = 8, 16, the package's solver choice vs Clarabel"
+TITLE = "SDP scale (issue 28): analysis at n = 4…24 and the default SOF design at n = 8, 16, the package's solver choice vs Clarabel"
 
 
 def scale_plant(n: int, condition: str = "paper", seed: int = 0):
@@ -180,37 +182,116 @@ def growth(rows, lo=8, hi=24):
     return fit("jax_s"), fit("loop_s")
 
 
-def _design_rows(orders):
-    import jaxdelay as jd
-    from jaxdelay.lmi._solvers import SOLVER_SETTING
+DESIGN_CAP_SETTING = "JAXDELAY_BENCH_DESIGN_CAP_S"   # seconds the Clarabel design baseline may run (default 900)
+PARTS_SETTING = "JAXDELAY_BENCH_SCALE_PARTS"       # comma list of paper, design, wirtinger (default: all three)
 
+
+def _design_problem(n):
+    import jaxdelay as jd
+
+    plant, _, h_max, _ = scale_plant(n, "paper")
+    return plant, h_max, jd.Problem(plant, jd.Static(), jd.DelayBounds(h_max=h_max))
+
+
+def design_child(n: int, out: str) -> None:
+    """The design baseline, run in a child process: the default design of the order-n plant with every SDP on
+    Clarabel (``JAXDELAY_SDP_SOLVER=clarabel``), each descent iteration's γ (float-checked by the descent, not
+    certified) and at the end the certified γ appended to the file ``out`` as JSON lines, so that a parent that
+    stops it at its cap still reads how far it got."""
+    import json
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import jaxdelay as jd
+
+    os.environ["JAXDELAY_SDP_SOLVER"] = "clarabel"
+    _, _, problem = _design_problem(n)
+    t0 = time.perf_counter()
+
+    def put(**row):
+        with open(out, "a") as f:
+            f.write(json.dumps(dict(row, t=time.perf_counter() - t0)) + "\n")
+
+    r = jd.design(problem, method=jd.Descent(progress=lambda e: put(iteration=e["iteration"], gamma=e["gamma"])))
+    put(done=True, certified=r.certified, gamma=r.gamma if r.certified else None, iterations=r.iterations)
+
+
+def _design_baseline(n, cap):
+    """(wall s or None when capped, certified γ or None, last descent γ, its iteration, peak MiB) of
+    :func:`design_child` in a child process stopped after ``cap`` seconds."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "rows.jsonl")
+        code = f"from benchmarks.sections.scale import design_child; design_child({int(n)}, {out!r})"
+        t0 = time.perf_counter()
+        child = subprocess.Popen([sys.executable, "-c", code], cwd=root, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL)
+        peak = 0
+        while child.poll() is None and time.perf_counter() - t0 < cap:
+            peak = max(peak, _rss_of(child.pid))
+            time.sleep(0.5)
+        capped = child.poll() is None
+        if capped:
+            child.kill()
+        child.wait()
+        wall = time.perf_counter() - t0
+        rows = [json.loads(x) for x in open(out)] if os.path.exists(out) else []
+    done = [r for r in rows if r.get("done")]
+    steps = [r for r in rows if "iteration" in r]
+    last = steps[-1] if steps else {}
+    cert = done[0]["gamma"] if done else None
+    return (None if capped or not done else wall), cert, last.get("gamma"), last.get("iteration"), peak / 2 ** 20
+
+
+def _rss_of(pid) -> int:
+    try:
+        with open(f"/proc/{pid}/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except OSError:
+        return 0
+
+
+def _design_rows(orders):
+    """The default design (``jd.Descent()``) of each order's plant with the size rule, against the same design on
+    Clarabel in a child process capped at ``$JAXDELAY_BENCH_DESIGN_CAP_S`` seconds (default 900)."""
+    import jaxdelay as jd
+    from jaxdelay.batched import warm_gain_search
+
+    cap = float(os.environ.get(DESIGN_CAP_SETTING, "900"))
     for n in orders:
-        plant, _, h_max, _ = scale_plant(n, "paper")
-        out = {}
-        # untimed: the batched screens' compilation for this shape (else the first design timed pays it)
-        jd.design(jd.Problem(plant, jd.Static(), jd.DelayBounds(h_max=h_max)),
-                  method=jd.Descent(max_iter=1, starts=1, explore=False))
-        for how in ("auto", "clarabel"):
-            old = os.environ.get(SOLVER_SETTING)
-            os.environ[SOLVER_SETTING] = how
-            try:
-                problem = jd.Problem(plant, jd.Static(), jd.DelayBounds(h_max=h_max))
-                with PeakRSS() as mem:
-                    t0 = time.perf_counter()
-                    r = jd.design(problem, method=jd.Descent(max_iter=3, starts=1, explore=False))
-                    wall = time.perf_counter() - t0
-                out[how] = (wall, r, mem.peak)
-            finally:
-                if old is None:
-                    os.environ.pop(SOLVER_SETTING, None)
-                else:
-                    os.environ[SOLVER_SETTING] = old
-        (wa, ra, pa), (wb, rb, pb) = out["auto"], out["clarabel"]
-        g = lambda r: f"γ {r.gamma:.6g} certified" if r.certified else "not certified"
-        yield {"function": "design SOF paper (3 it)", "size": n, "jax_s": wa, "loop_s": wb, "certified": ra.certified,
-               "gamma": ra.gamma if ra.certified else None, "baseline_gamma": rb.gamma if rb.certified else None,
-               "peak_MiB": pa / 2 ** 20, "baseline_peak_MiB": pb / 2 ** 20,
-               "note": f"size rule: {g(ra)}, {pa / 2 ** 20:.0f} MiB; Clarabel: {g(rb)}, {pb / 2 ** 20:.0f} MiB"}
+        plant, h_max, problem = _design_problem(n)
+        warm_gain_search(plant, h_max)   # untimed: the screens' compilation for this shape (a first run's cost)
+        with PeakRSS() as mem:
+            t0 = time.perf_counter()
+            r = jd.design(problem, method=jd.Descent())
+            wall = time.perf_counter() - t0
+        bw, bgamma, blast, bit, bpeak = _design_baseline(n, cap)
+        stop = (r.convergence or {}).get("stop")
+        g = f"γ {r.gamma:.6g} certified" if r.certified else "not certified"
+        if bw is not None:
+            base = f"Clarabel: γ {bgamma:.6g} certified" if bgamma else "Clarabel: not certified"
+        else:
+            base = (f"Clarabel: stopped at the cap of {cap:.0f} s at iteration {bit}, descent γ {blast:.6g} "
+                    f"(float-checked, not certified)" if blast else f"Clarabel: no iteration within the cap of {cap:.0f} s")
+        gap = None
+        ref = bgamma if bgamma else blast
+        if r.certified and ref:
+            gap = r.gamma / ref - 1
+        yield {"function": "design SOF paper (default)", "size": n, "jax_s": wall, "loop_s": bw if bw is not None else None,
+               "certified": r.certified, "gamma": r.gamma if r.certified else None, "baseline_gamma": bgamma,
+               "baseline_capped_s": None if bw is not None else cap, "baseline_last_gamma": blast,
+               "baseline_last_iteration": bit, "gamma_gap": gap, "iterations": r.iterations,
+               "solves": getattr(r.solves, "sdp", None), "stop": str(stop) if stop else None,
+               "peak_MiB": mem.peak / 2 ** 20, "baseline_peak_MiB": bpeak,
+               "note": f"size rule: {g}, {r.iterations} it, {getattr(r.solves, 'sdp', '?')} SDPs, stop {stop}, "
+                       f"{mem.peak / 2 ** 20:.0f} MiB; {base}"
+                       + ("" if gap is None else f"; γ / Clarabel's {'certified' if bgamma else 'last'} γ − 1 = {gap:+.2e}")}
 
 
 def _logged(rows):
@@ -230,22 +311,33 @@ def run(sizes, quick):
     yield from _logged(_run(sizes, quick))
 
 
+def _parts() -> set:
+    v = os.environ.get(PARTS_SETTING, "").strip()
+    parts = {x.strip() for x in v.split(",") if x.strip()} if v else {"paper", "design", "wirtinger"}
+    bad = parts - {"paper", "design", "wirtinger"}
+    if bad:
+        raise ValueError(f"{PARTS_SETTING}: unknown part(s) {sorted(bad)} (paper, design, wirtinger)")
+    return parts
+
+
 def _run(sizes, quick):
     orders = _orders(sizes, quick)
+    parts = _parts()
     explicit = bool(sizes) and max(sizes) <= 64
     design = [n for n in orders if n in DESIGN_ORDERS] if explicit else ([8] if quick else [8, 16])
     for condition, cap in (("paper", None), ("wirtinger", WIRTINGER_MAX_N)):
         rows = []
-        for row in _analysis_rows([n for n in orders if cap is None or n <= cap], condition):
-            rows.append(row)
-            yield row
+        if condition in parts:
+            for row in _analysis_rows([n for n in orders if cap is None or n <= cap], condition):
+                rows.append(row)
+                yield row
         kp, kb = growth(rows)
         if kp is not None:
             span = [r["size"] for r in rows if 8 <= r["size"] <= 24]
             yield {"function": f"growth exponent {condition}", "size": f"{min(span)}-{max(span)}", "jax_s": kp,
                    "loop_s": kb, "loop_ratio": None, "note": f"time ∝ n^k fitted on n = {span}: package k = {kp:.2f}, "
                                                              f"baseline k = {kb:.2f} (jax s / loop s hold k)"}
-        if condition == "paper":   # the designs before Wirtinger's long rows
+        if condition == "paper" and "design" in parts:   # the designs before Wirtinger's long rows
             yield from _design_rows(design)
 
 
@@ -266,6 +358,8 @@ def markdown(rows) -> str:
                    f"{f(r.get('peak_MiB'), '.0f')} | {f(r.get('loop_s'))} | {f(r.get('baseline_solver_s'))} | "
                    f"{f(r.get('baseline_peak_MiB'), '.0f') if r.get('loop_s') else '-'} | {f(ratio, '.1f')} | "
                    f"{f(r.get('gamma'), '.6g')} / {f(r.get('baseline_gamma'), '.6g')} |")
+    notes = [f"- {r['function']}, n = {r['size']}: {r['note']}" for r in rows if r["function"].startswith("design")]
+    out += [""] + notes if notes else []
     out += ["", "Package: `analyze` (the size rule's solver on conic data, then the exact verifier; its solver's own "
                 "seconds apart) or `design` with the size rule. Baseline: the same SDP stated in cvxpy, solved by "
                 "Clarabel through cvxpy (its wall: canonicalisation and solve; its point verified after, untimed), "

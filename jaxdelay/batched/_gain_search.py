@@ -12,6 +12,18 @@ from ._screen import screen
 
 BATCH = 1024  # gains per stability screen (one compiled shape for every call)
 HINF_BATCH = 64  # gains per H∞ screen
+FULL_SCREEN_MAX_N = 8  # above this plant order the batches shrink (:func:`batch_sizes`)
+
+
+def batch_sizes(n: int) -> tuple[int, int]:
+    """(stability batch, H∞ batch) for plant order ``n``: :data:`BATCH` and :data:`HINF_BATCH` up to
+    :data:`FULL_SCREEN_MAX_N`, then shrunk by (8/n)⁶ (at least 16 and 8): the delay margin of one gain
+    is an n² × n² eigenproblem, ~n⁶, measured 1.2 s a gain at n = 16 on 2 loaded cores (the 1024-gain
+    screen did not finish in 10 minutes there), so the screen's work stays that of n = 8."""
+    if n <= FULL_SCREEN_MAX_N:
+        return BATCH, HINF_BATCH
+    shrink = (FULL_SCREEN_MAX_N / n) ** 6
+    return max(16, 8 * int(BATCH * shrink / 8)), max(8, 8 * int(HINF_BATCH * shrink / 8))
 
 
 def stability_gap(plant, F, h_max):
@@ -38,6 +50,7 @@ def warm(plant, h_max: float) -> None:
     """Load (or compile) both screens' programs for ``plant``, on zero gains (the shapes are what
     matters): most of it is loading executables from the compilation cache, which holds no Python
     lock, so a process about to design can do it beside other start-up work."""
-    F = np.zeros((BATCH, plant.m, plant.p))
+    k, kh = batch_sizes(plant.n)
+    F = np.zeros((k, plant.m, plant.p))
     stability_gap(plant, F, h_max)
-    score(plant, F[:HINF_BATCH], h_max)
+    score(plant, F[:kh], h_max)

@@ -36,6 +36,21 @@ WINDOW = 5          # accepted iterations over which the relative change of γ i
 RTOL_WINDOW = 2e-4  # converged when γ fell by less than this (relative) over the window ...
 RTOL_STEP = 2e-5    # ... and the last step's relative decrease (the stationarity measure) is below this
 TAU_TRIES = (1, -1, 2)  # log10 of the trust weights tried after a rejection, relative to the rejected one
+STALL_FROM_N = 9    # plant orders from which :func:`stalled` also stops the descent: there a step SDP costs seconds
+STALL_RTOL = 2.5e-3  # ... when the budget left, at the recent rate of decrease, could not lower γ by this (relative)
+
+
+def stalled(history, remaining, window=WINDOW, rtol=STALL_RTOL) -> bool:
+    """The descent cannot gain ``rtol`` (relative) any more: the mean relative decrease per step over the last
+    ``window`` accepted steps, times the ``remaining`` steps of the budget, is below ``rtol``. Each step is the
+    minimiser of a majorant (see :func:`converged`), whose decreases shrink as it converges, so the recent
+    rate bounds what the budget can still bring. Measured at n = 16 (docs/sdp-scale.md): 47 more steps after
+    the 13th lowered γ by 0.20 % at ~7 s a step; the test stops that run where a quarter percent is out of
+    reach."""
+    if len(history) <= window:
+        return False
+    rate = (history[-1 - window] - history[-1]) / (window * max(history[-1], 1e-300))
+    return rate * remaining < rtol
 
 
 def converged(history, window=WINDOW, rtol_window=RTOL_WINDOW, rtol_step=RTOL_STEP):
@@ -63,8 +78,8 @@ def descend(plant, F, vals, h_max, d, opts: DescentOptions = DescentOptions(), i
     Returns (F, vals, history, log, solves): the last accepted point, the γ of every accepted
     iteration, and the :class:`~jaxdelay.types.SolveCount` of the step SDPs. Stops on :func:`converged`
     (``opts.tol``, if given, replaces ``RTOL_WINDOW``), at ``opts.max_iter``, when γ ≤ ``opts.gamma_target``,
-    or after four rejected steps in a row. ``info``, a dict if given, receives ``stop`` (``converged``,
-    ``budget``, ``target``, ``rejected``), ``window_change`` and ``last_step`` (relative decreases, see
+    after four rejected steps in a row, or (plants of order ≥ ``STALL_FROM_N``) on :func:`stalled`. ``info``, a dict if
+    given, receives ``stop`` (``converged``, ``budget``, ``target``, ``rejected``, ``stalled``), ``window_change`` and ``last_step`` (relative decreases, see
     :func:`converged`). Progress entries carry ``phase = opts.label``.
     """
     run = _Descent(plant, F, vals, h_max, d, opts)
@@ -110,7 +125,10 @@ class _Descent:
         self.log.append({"iteration": self.opts.it0 + k + 1, "gamma": g_new if accepted else self.g_prev, "status": status,
                          "accepted": accepted, "tau": tau, "gain_norm": float(np.linalg.norm(new["F"])) if ok else None})
         if accepted:
-            return Stop.CONVERGED if self.accept(new, g_new, k, info) else None
+            if self.accept(new, g_new, k, info):
+                return Stop.CONVERGED
+            big = self.plant.n >= STALL_FROM_N
+            return Stop.STALLED if big and stalled(self.trace, self.opts.max_iter - k - 1) else None
         return Stop.REJECTED if self.reject() else None
 
     def balanced(self):

@@ -8,7 +8,7 @@ from ..lmi import DESIGN_CHAIN
 from ..lmi.analysis import certify_values, solve_fixed_gain
 from ._warm import _ctrl
 from ._options import DescentOptions, DesignOptions
-from ._default import RTOL_STEP, RTOL_WINDOW, WINDOW, descend
+from ._default import RTOL_STEP, RTOL_WINDOW, STALL_RTOL, WINDOW, descend
 
 POLISH_ROUNDS = 3      # fixed-gain analyses of the end point that may restart the descent (P re-optimised)
 PROBE_ITER = 4         # iterations each start gets before the best one is continued alone
@@ -108,6 +108,9 @@ def _convergence(info, iterations, budget, g_analysis, g_final):
                 f"(stationarity measure; thresholds {100 * RTOL_WINDOW:g} % and {100 * RTOL_STEP:g} %)")
     elif stop == "target":
         text = "stopped: the requested γ was reached"
+    elif stop == "stalled":
+        text = (f"stalled: γ fell by {pct(win)} over the last {WINDOW} iterations; at that rate the budget left "
+                f"({budget - iterations} iterations) could not lower it by {100 * STALL_RTOL:g} %")
     elif stop == "rejected":
         text = "stalled: four steps in a row were rejected (no decrease found at any trust weight)"
     else:

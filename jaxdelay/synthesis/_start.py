@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._system import System
-from ..batched import BATCH, HINF_BATCH, score, stability_gap
+from .._system import System, closed_loop_batch
+from ..batched import BATCH, batch_sizes, score, stability_gap
 
 
 def random_gains(m, p, k, rng, scale_lo=-2.0, scale_hi=4.5):
@@ -31,21 +31,37 @@ def search_start(plant: System, h_max: float, *, keep: int = 4, seed: int = 0, a
     margins); 64 of the stable ones are scored by their largest constant-delay H∞ norm (a lower bound
     on any γ they could certify); ``refine`` rounds resample around the best (a crude batched
     cross-entropy step). With a bound ``structure``, every gain drawn is projected onto it (fixed entries at
-    their values), so every gain returned is of that structure.
+    their values), so every gain returned is of that structure. Above order 8 the batches shrink
+    (:func:`jaxdelay.batched.batch_sizes`: 16 and 8 gains at n = 16) and only gains whose loops are stable at
+    h = 0 get delay margins.
     """
     rng = np.random.default_rng(seed)
     into = (lambda G: G) if structure is None else (lambda G: np.where(structure.mask, G, structure.F0))
+    k, kh = batch_sizes(plant.n)
     F = into(_draw(plant.m, plant.p, rng, around))
+    if k < BATCH:
+        # a large plant: only k gains get delay margins, the first k of the draw whose loops are stable at
+        # h = 0 (A + A_h + B_u F C_y Hurwitz at every vertex: necessary, and n × n eigenvalues only)
+        F = _pad(F[np.flatnonzero(_stable_at_zero(plant, F))[:k]], k)[:k]
     stable = np.flatnonzero(stability_gap(plant, F, h_max) < 0)
     if len(stable) == 0:
         return []
-    pick = stable if len(stable) <= HINF_BATCH else rng.choice(stable, HINF_BATCH, replace=False)
+    pick = stable if len(stable) <= kh else rng.choice(stable, kh, replace=False)
     if around is not None and 0 in stable and 0 not in pick:
         pick[0] = 0
     Fs = F[pick]
-    g = score(plant, _pad(Fs, HINF_BATCH), h_max)[: len(Fs)]
-    Fs, g = _resample(plant, h_max, Fs, g, rng, refine, into)
+    g = score(plant, _pad(Fs, kh), h_max)[: len(Fs)]
+    # no resampling round for a large plant: its H∞ scores cost seconds a gain (n = 16: ~80 s for 8 gains here)
+    Fs, g = _resample(plant, h_max, Fs, g, rng, refine if k == BATCH else 0, into, kh)
     return _best_spread(Fs, g, keep)
+
+
+def _stable_at_zero(plant: System, F):
+    """Per gain: every vertex loop at delay zero, A_c + A_h,c of :func:`jaxdelay.closed_loop_batch`, is Hurwitz
+    (False for a gain with a non-finite entry)."""
+    finite = np.all(np.isfinite(F.reshape(len(F), -1)), axis=1)
+    cl = closed_loop_batch(plant, np.where(finite[:, None, None], F, 0.0))
+    return finite & np.all(np.linalg.eigvals(np.asarray(cl.A) + np.asarray(cl.Ah)).real.max(axis=-1) < 0, axis=-1)
 
 
 def _draw(m, p, rng, around):
@@ -58,8 +74,8 @@ def _draw(m, p, rng, around):
     return F
 
 
-def _resample(plant: System, h_max, Fs, g, rng, rounds: int, into=lambda G: G):
-    """``rounds`` times: ``HINF_BATCH`` perturbations of the 8 best gains, scored and appended."""
+def _resample(plant: System, h_max, Fs, g, rng, rounds: int, into=lambda G: G, batch: int = 64):
+    """``rounds`` times: ``batch`` perturbations of the 8 best gains, scored and appended."""
     m, p = plant.m, plant.p
     for r in range(rounds):
         order = np.argsort(g)[:8]
@@ -67,7 +83,7 @@ def _resample(plant: System, h_max, Fs, g, rng, rounds: int, into=lambda G: G):
         if len(elite) == 0:
             break
         spread = 0.3 / (r + 1)
-        new = elite[rng.integers(0, len(elite), HINF_BATCH)] * (1 + spread * rng.standard_normal((HINF_BATCH, m, p)))
+        new = elite[rng.integers(0, len(elite), batch)] * (1 + spread * rng.standard_normal((batch, m, p)))
         new = into(new)
         gn = score(plant, new, h_max)
         Fs, g = np.concatenate([Fs, new]), np.concatenate([g, gn])
