@@ -278,7 +278,9 @@ def _design_rows(orders):
             base = f"Clarabel: γ {bgamma:.6g} certified" if bgamma else "Clarabel: not certified"
         else:
             base = (f"Clarabel: stopped at the cap of {cap:.0f} s at iteration {bit}, descent γ {blast:.6g} "
-                    f"(float-checked, not certified)" if blast else f"Clarabel: no iteration within the cap of {cap:.0f} s")
+                    f"(float-checked, not certified)" if blast else
+                    f"Clarabel: no descent iteration within the cap of {cap:.0f} s (still certifying starts)")
+        base += f", {bpeak:.0f} MiB"
         gap = None
         ref = bgamma if bgamma else blast
         if r.certified and ref:
