@@ -268,3 +268,15 @@ def test_zero_delay_prefilter_matches_the_closed_loops():
         np.linalg.eigvals(closed_loop(s.vertex(i), G).A + closed_loop(s.vertex(i), G).Ah).real.max() < 0
         for i in range(s.n_vertices)) for G in F]
     assert list(got) == ref and 0 < sum(ref) < len(ref)
+
+
+def test_stall_test_projects_the_recent_rate_over_the_budget_left():
+    """stalled(): the mean relative decrease of the last 5 steps times the steps left, against 0.25 %: a run falling
+    by 1e-4 a step stalls with 10 steps left (0.1 % reachable) and not with 50 (0.5 %); a short run never does."""
+    from jaxdelay.synthesis._default import STALL_RTOL, WINDOW, stalled
+
+    hist = [1.0 * (1 - 1e-4) ** k for k in range(WINDOW + 2)]
+    assert stalled(hist, 10) and not stalled(hist, 50)
+    assert not stalled(hist[:WINDOW], 1)
+    fast = [1.0 * (1 - 1e-2) ** k for k in range(WINDOW + 2)]
+    assert not stalled(fast, 1) and STALL_RTOL == pytest.approx(2.5e-3)

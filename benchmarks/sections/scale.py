@@ -102,7 +102,7 @@ def _rss() -> int:
         return 0
 
 
-WIRTINGER_MAX_N = 12   # at 16 CVXOPT takes ~5 minutes here (1825 unknowns, four blocks of order 98)
+WIRTINGER_MAX_N = 16   # at 16: 90 s to build the data and 258 s of CVXOPT here (1825 unknowns, four blocks of order 98)
 BASELINE_MAX_N = {"paper": 32, "wirtinger": 12}   # beyond, the baseline's Clarabel solve takes over 20 minutes here
 DESIGN_ORDERS = (8, 16)
 
