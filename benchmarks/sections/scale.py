@@ -27,7 +27,8 @@ import time
 
 import numpy as np
 
-TITLE = "SDP scale (issue 28): analysis at n = 4…24 and the default SOF design at n = 8, 16, the package's solver choice vs Clarabel"
+TITLE = ("SDP scale (issue 28): analysis at n = 4…24 and the default SOF design at n = 8, 16, the package's solver "
+         "choice vs Clarabel")
 
 
 def scale_plant(n: int, condition: str = "paper", seed: int = 0):
@@ -285,7 +286,7 @@ def _design_rows(orders):
         ref = bgamma if bgamma else blast
         if r.certified and ref:
             gap = r.gamma / ref - 1
-        yield {"function": "design SOF paper (default)", "size": n, "jax_s": wall, "loop_s": bw if bw is not None else None,
+        yield {"function": "design SOF paper (default)", "size": n, "jax_s": wall, "loop_s": bw,
                "certified": r.certified, "gamma": r.gamma if r.certified else None, "baseline_gamma": bgamma,
                "baseline_capped_s": None if bw is not None else cap, "baseline_last_gamma": blast,
                "baseline_last_iteration": bit, "gamma_gap": gap, "iterations": r.iterations,
@@ -293,7 +294,8 @@ def _design_rows(orders):
                "peak_MiB": mem.peak / 2 ** 20, "baseline_peak_MiB": bpeak,
                "note": f"size rule: {g}, {r.iterations} it, {getattr(r.solves, 'sdp', '?')} SDPs, stop {stop}, "
                        f"{mem.peak / 2 ** 20:.0f} MiB; {base}"
-                       + ("" if gap is None else f"; γ / Clarabel's {'certified' if bgamma else 'last'} γ − 1 = {gap:+.2e}")}
+                       + ("" if gap is None else
+                          f"; γ / Clarabel's {'certified' if bgamma else 'last'} γ − 1 = {gap:+.2e}")}
 
 
 def _logged(rows):

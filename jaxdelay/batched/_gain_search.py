@@ -19,7 +19,7 @@ def batch_sizes(n: int) -> tuple[int, int]:
     """(stability batch, H∞ batch) for plant order ``n``: :data:`BATCH` and :data:`HINF_BATCH` up to
     :data:`FULL_SCREEN_MAX_N`, then shrunk by (8/n)⁶ (at least 16 and 8): the delay margin of one gain
     is an n² × n² eigenproblem, ~n⁶, measured 1.2 s a gain at n = 16 on 2 loaded cores (the 1024-gain
-    screen did not finish in 10 minutes there), so the screen's work stays that of n = 8."""
+    screen had not finished after 7 minutes there), so the screen's work stays that of n = 8."""
     if n <= FULL_SCREEN_MAX_N:
         return BATCH, HINF_BATCH
     shrink = (FULL_SCREEN_MAX_N / n) ** 6

@@ -78,9 +78,10 @@ def descend(plant, F, vals, h_max, d, opts: DescentOptions = DescentOptions(), i
     Returns (F, vals, history, log, solves): the last accepted point, the γ of every accepted
     iteration, and the :class:`~jaxdelay.types.SolveCount` of the step SDPs. Stops on :func:`converged`
     (``opts.tol``, if given, replaces ``RTOL_WINDOW``), at ``opts.max_iter``, when γ ≤ ``opts.gamma_target``,
-    after four rejected steps in a row, or (plants of order ≥ ``STALL_FROM_N``) on :func:`stalled`. ``info``, a dict if
-    given, receives ``stop`` (``converged``, ``budget``, ``target``, ``rejected``, ``stalled``), ``window_change`` and ``last_step`` (relative decreases, see
-    :func:`converged`). Progress entries carry ``phase = opts.label``.
+    after four rejected steps in a row, or (plants of order ≥ ``STALL_FROM_N``) on :func:`stalled`. ``info``,
+    a dict if given, receives ``stop`` (``converged``, ``budget``, ``target``, ``rejected``, ``stalled``),
+    ``window_change`` and ``last_step`` (relative decreases, see :func:`converged`). Progress entries carry
+    ``phase = opts.label``.
     """
     run = _Descent(plant, F, vals, h_max, d, opts)
     info = {} if info is None else info

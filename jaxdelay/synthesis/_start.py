@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._system import System, closed_loop_batch
-from ..batched import BATCH, batch_sizes, score, stability_gap
+from ..batched import BATCH, HINF_BATCH, batch_sizes, score, stability_gap
 
 
 def random_gains(m, p, k, rng, scale_lo=-2.0, scale_hi=4.5):
@@ -51,7 +51,8 @@ def search_start(plant: System, h_max: float, *, keep: int = 4, seed: int = 0, a
         pick[0] = 0
     Fs = F[pick]
     g = score(plant, _pad(Fs, kh), h_max)[: len(Fs)]
-    # no resampling round for a large plant: its H∞ scores cost seconds a gain (n = 16: ~80 s for 8 gains here)
+    # no resampling round for a large plant: its H∞ scores cost seconds a gain (n = 16: 79 s for the round's 8
+    # gains in one measured design, load ~10)
     Fs, g = _resample(plant, h_max, Fs, g, rng, refine if k == BATCH else 0, into, kh)
     return _best_spread(Fs, g, keep)
 
@@ -74,7 +75,7 @@ def _draw(m, p, rng, around):
     return F
 
 
-def _resample(plant: System, h_max, Fs, g, rng, rounds: int, into=lambda G: G, batch: int = 64):
+def _resample(plant: System, h_max, Fs, g, rng, rounds: int, into=lambda G: G, batch: int = HINF_BATCH):
     """``rounds`` times: ``batch`` perturbations of the 8 best gains, scored and appended."""
     m, p = plant.m, plant.p
     for r in range(rounds):
