@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from ._system import System
-from .batched import (delay_margin, delay_profile, frozen_loops, hinf_norm, polytope_points, range_details, spectral_abscissa,
+from .batched import (delay_margin, delay_profile, frozen_loops, hinf_norm, polytope_points, range_rows, spectral_abscissa,
     switching_schedule)
 from .types import Controller
 
@@ -55,8 +55,9 @@ def screen_gain(plant: System, F, h_values, *, n_delays: int = DEFAULT_DELAYS, n
     delays = delay_grid(h_values, n_delays)
     alpha = polytope_points(plant.n_vertices, n_samples, n_edge, 0)
     cl = frozen_loops(plant, jnp.asarray(np.asarray(F, float)), jnp.asarray(alpha))
-    # one compiled function: the norms (P, H) and the delay margins with their confirmation
-    g, margin, omega, _, confirmed = (np.asarray(x) for x in range_details(cl.A, cl.Ah, cl.B, cl.C, cl.D,
+    # the norms (P, H) and the delay margins with their confirmation, by the program the start search's
+    # screens run too (range_rows: one compiled program per plant shape)
+    g, margin, omega, _, confirmed = (np.asarray(x) for x in range_rows(cl.A, cl.Ah, cl.B, cl.C, cl.D,
                                                                            jnp.asarray(delays)))
     a0 = np.linalg.eigvals(np.asarray(cl.A) + np.asarray(cl.Ah)).real.max(axis=-1)         # h = 0
     where = lambda p: f" at polytope point {np.round(alpha[p], 3).tolist()}" if plant.n_vertices > 1 else ""

@@ -16,7 +16,7 @@ from ._screen import (
 
 # for the layers above (the start search of the designs, the frozen-loop screen, the norm design)
 from ._hinf import CANDIDATES, DECADES, GRID, sigma_max  # noqa: F401
-from ._hinf_range import range_details  # noqa: F401
+from ._hinf_range import range_details, range_rows  # noqa: F401
 from ._gain_search import BATCH, HINF_BATCH, score, stability_gap, warm as warm_gain_search  # noqa: F401
 
 __all__ = ["rightmost_roots", "spectral_abscissa", "generator_matrix", "hinf_norm", "delay_margin", "hinf_norm_range", "simulate", "SimulationResult",

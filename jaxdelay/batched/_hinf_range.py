@@ -16,15 +16,19 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._aot import cached
 from ._common import (batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype, float_dtype,
                       frequency_grid, local_maxima)
 from ._hinf import DECADES, GRID, ROUNDS, ZOOM
 from ._linalg import sigma_max as largest_sv, solve as small_solve
-from ._margin import DEFAULT_NEWTON, _margin_one
+from ._margin import DEFAULT_NEWTON, _margin_one, delay_margin
 
 CANDIDATES = 2     # local maxima refined per delay
+ROW_DELAYS = 4     # delays per row of range_rows' program: the start search's H∞ screen uses 4
+ROW_BLOCK = 64     # rows per call of range_rows' program
+ROWS_MAX_N = 8     # range_rows' one program serves plants up to this order (above: range_details' shapes)
 
 
 def _sigma(E, Ah, B, C, D, w, h):
@@ -69,8 +73,15 @@ def _zoom(f, lo, hi, w0, v0, rounds, zoom):
 
 def _range_one(A, Ah, B, C, D, delays, grid, candidates, rounds, zoom, newton):
     """Norms (H,), margin, ω of the crossing, peak frequencies (H,) of one system (unbatched)."""
-    sg = jax.lax.stop_gradient
     margin, omega_c, confirmed, ev0 = _margin_one(A, Ah, newton)
+    norms, w_star = _norms_one(A, Ah, B, C, D, delays, margin, omega_c, ev0, grid, candidates, rounds, zoom)
+    return norms, margin, omega_c, w_star, confirmed
+
+
+def _norms_one(A, Ah, B, C, D, delays, margin, omega_c, ev0, grid, candidates, rounds, zoom):
+    """Norms (H,) and peak frequencies (H,) of one system, given its delay margin, the crossing
+    frequency and the eigenvalues of A + A_h (:func:`_margin_one`)."""
+    sg = jax.lax.stop_gradient
     A_, Ah_, B_, C_, D_, h_ = (sg(x) for x in (A, Ah, B, C, D, delays))
     w = _grid(A_, Ah_, omega_c, ev0, grid)                                  # (G,)
     E = _resolvent_base(A_, w)                                              # (G, n, n), shared
@@ -88,7 +99,7 @@ def _range_one(A, Ah, B, C, D, delays, grid, candidates, rounds, zoom, newton):
     peak = jnp.maximum(peak, largest_sv(D))                                 # ω → ∞: σ_max(D)
     stable = delays < margin
     norms = jnp.where(stable, peak, jnp.inf)
-    return jnp.where(jnp.isnan(margin), jnp.nan, norms), margin, omega_c, w_star, confirmed
+    return jnp.where(jnp.isnan(margin), jnp.nan, norms), w_star
 
 
 @partial(jax.jit, static_argnames=("grid", "candidates", "rounds", "zoom", "newton", "chunk"))
@@ -173,3 +184,97 @@ def range_details(A, Ah, B, C, D, delays, *, grid: int = GRID, candidates: int =
     return _range_cached(A, Ah, B, C, D, delays, grid=int(grid), candidates=int(candidates), rounds=int(rounds),
                          zoom=int(zoom), newton=int(newton), chunk=chunk)
 
+
+
+@partial(jax.jit, static_argnames=("grid", "candidates", "rounds", "zoom", "newton"))
+def _rows_batched(A, Ah, B, C, D, delays, norms, grid, candidates, rounds, zoom, newton):
+    """:func:`range_rows`' program: a block of rows (R, …), each one system and ``ROW_DELAYS`` delays;
+    the norms are computed only where the scalar ``norms`` is true (the margins always)."""
+    m, wc, ok, ev0 = jax.vmap(lambda a, b: _margin_one(a, b, newton))(A, Ah)
+
+    def with_norms(_):
+        one = lambda *x: _norms_one(*x, grid, candidates, rounds, zoom)
+        return jax.vmap(one)(A, Ah, B, C, D, delays, m, wc, ev0)
+
+    def without(_):
+        return jnp.full(delays.shape, jnp.nan, m.dtype), jnp.full(delays.shape, jnp.nan, m.dtype)
+
+    g, ws = jax.lax.cond(norms, with_norms, without, None)
+    return g, m, wc, ws, ok
+
+
+_rows_cached = cached(_rows_batched)   # the program's exported-function cache (off in the library)
+
+
+def range_rows(A, Ah, B, C, D, delays, *, norms: bool = True, grid: int = GRID, candidates: int = CANDIDATES,
+               rounds: int = ROUNDS, zoom: int = ZOOM, newton: int = DEFAULT_NEWTON):
+    """:func:`range_details` (or, with ``norms=False``, only the delay margins) by one compiled program per
+    plant shape, whatever the batch and the number of delays: the screens of the start search (1024 gains
+    without norms, 64 gains × 4 delays), the designed loop's norm (21 delays) and the fixed-gain sweep
+    screen then share one program instead of compiling one each (each costs seconds of XLA compilation:
+    most of a design sweep's first run in a fresh install).
+
+    Each system's delays are cut into rows of :data:`ROW_DELAYS` (the last delay repeated to fill the
+    last row; every delay's norm depends on its system and that delay only, so the values are the same
+    as :func:`range_details`'), and the rows run in blocks of :data:`ROW_BLOCK` (the last block filled
+    with copies of the last row). A system of H delays computes its delay margin ⌈H/4⌉ times, so
+    only plants up to :data:`ROWS_MAX_N` states take this path; larger ones, empty batches and traced
+    arguments (``jax.jit``, ``jax.grad`` of a caller) go to :func:`range_details` /
+    :func:`~jaxdelay.delay_margin` unchanged.
+
+    Parameters
+    ----------
+    A, Ah, B, C, D, delays
+        As :func:`hinf_norm_range`.
+    norms : bool
+        Compute the norms and peak frequencies; otherwise they are None and ``delays`` is not used.
+    grid, candidates, rounds, zoom, newton
+        As :func:`hinf_norm_range`.
+
+    Returns
+    -------
+    tuple
+        (norms (..., H), margin (...), crossing frequency (...), peak frequencies (..., H), confirmed (...)):
+        NumPy arrays on the shared path, as :func:`range_details` returns them otherwise.
+    """
+    knobs = dict(grid=int(grid), candidates=int(candidates), rounds=int(rounds), zoom=int(zoom), newton=int(newton))
+    traced = any(isinstance(x, jax.core.Tracer) for x in (A, Ah, B, C, D, delays))
+    if traced or np.shape(A)[-1] > ROWS_MAX_N:
+        return _direct(A, Ah, B, C, D, delays, norms, knobs)
+    A, Ah, B, C, D, delays = _prepare(A, Ah, B, C, D, delays)
+    batch, H = A.shape[:-2], delays.shape[-1]
+    S = int(np.prod(batch, dtype=int))
+    if S == 0 or H == 0:
+        return _direct(A, Ah, B, C, D, delays, norms, knobs)
+    flat = lambda x, k: np.asarray(x).reshape((S,) + x.shape[x.ndim - k:])
+    mats = [flat(M, 2) for M in (A, Ah, B, C, D)]
+    if norms:
+        k = -(-H // ROW_DELAYS)
+        d = flat(delays, 1)
+        d = np.concatenate([d, np.repeat(d[:, -1:], k * ROW_DELAYS - H, axis=1)], axis=1).reshape(S * k, ROW_DELAYS)
+        mats = [np.repeat(M, k, axis=0) for M in mats]
+    else:
+        k, d = 1, np.zeros((S, ROW_DELAYS), mats[0].dtype)
+    rows = S * k
+    blocks = -(-rows // ROW_BLOCK)
+    fill = blocks * ROW_BLOCK - rows
+    arrays = [np.concatenate([x, np.repeat(x[-1:], fill, axis=0)]) if fill else x for x in mats + [d]]
+    flag = jnp.asarray(bool(norms))
+    outs = [[np.asarray(y) for y in _rows_cached(*(jnp.asarray(x[b * ROW_BLOCK:(b + 1) * ROW_BLOCK]) for x in arrays),
+                                                 flag, **knobs)]
+            for b in range(blocks)]
+    g, m, wc, ws, ok = (np.concatenate([o[j] for o in outs])[:rows] for j in range(5))
+    first = lambda x: x.reshape((S, k) + x.shape[1:])[:, 0].reshape(batch)   # the system's first row
+    margin, omega, confirmed = first(m), first(wc), first(ok)
+    if not norms:
+        return None, margin, omega, None, confirmed
+    per_delay = lambda x: x.reshape(S, k * ROW_DELAYS)[:, :H].reshape(batch + (H,))
+    return per_delay(g), margin, omega, per_delay(ws), confirmed
+
+
+def _direct(A, Ah, B, C, D, delays, norms, knobs):
+    """:func:`range_rows`' results by :func:`range_details` (with norms) or :func:`delay_margin`."""
+    if norms:
+        return range_details(A, Ah, B, C, D, delays, **knobs)
+    m, w, ok = delay_margin(A, Ah, newton=knobs["newton"], return_details=True)
+    return None, m, w, None, ok

@@ -19,8 +19,7 @@ import numpy as np
 from .._aot import cached
 from .._system import ClosedLoop, System, closed_loop, make_vertex
 from ..errors import InputError
-from ._hinf_range import hinf_norm_range
-from ._margin import delay_margin
+from ._hinf_range import range_rows
 from ._roots import DEFAULT_NODES, spectral_abscissa
 from ._simulate import simulate
 
@@ -176,10 +175,8 @@ def screen(system: System, F, h_max, *, n_delays: int = 11, n_samples: int = 16,
     delays = jnp.linspace(0.0, jnp.asarray(h_max, dt), int(n_delays), dtype=dt)
     cl = frozen_loops(system, F, jnp.asarray(alpha, dt))
     ex = lambda M: M[..., None, :, :]          # add the delay axis before the matrix axes
-    if hinf:
-        g, margin, _, _ = hinf_norm_range(cl.A, cl.Ah, cl.B, cl.C, cl.D, delays, return_details=True)
-    else:
-        margin, g = delay_margin(cl.A, cl.Ah), None
+    # one compiled program per plant shape for both (range_rows; traced arguments take the direct path)
+    g, margin, _, _, _ = range_rows(cl.A, cl.Ah, cl.B, cl.C, cl.D, delays, norms=hinf)
     a = spectral_abscissa(ex(cl.A), ex(cl.Ah), delays, N=N) if roots else None
     stable, amax, glow, a, g = _tail_cached(margin, g, a, jnp.asarray(h_max, margin.dtype), H=int(n_delays))
     return ScreenResult(stable, amax, glow, a, g, alpha, delays, margin)
