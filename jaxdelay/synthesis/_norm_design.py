@@ -60,6 +60,7 @@ DENSE_GRID = 240      # fixed frequency grid (plant scale) merged into every eva
 MARGIN = 0.05
 TIE_RTOL = 1e-3  # end values of the small-gain objective this close count as a tie (broken by the constant-delay norm)
 SMALL_GAIN_ROUNDS = 4  # runs of the small-gain objective, each at the level the last one reached
+CHECK_EVERY = 10  # accepted BFGS points per stability check (a check on N_CHECK delays costs ~7 evaluations)
 
 
 @dataclasses.dataclass
@@ -428,23 +429,38 @@ def _bundle_step(fun, bundle, x, f):
     return None
 
 
-def bfgs_max(fun, x0, *, max_iter=MAX_ITER, restarts=RESTARTS, stable=None, bundle=None, ftol=1e-6):
+def _first_unstable(stable, points) -> int | None:
+    """The index of the first of ``points`` (x, f, g) that ``stable`` rejects, checking the last one first
+    (the usual case: every point stable, one check); None when none is rejected."""
+    if not points or stable(points[-1][0]):
+        return None
+    return next((i for i, p in enumerate(points[:-1]) if not stable(p[0])), len(points) - 1)
+
+
+def bfgs_max(fun, x0, *, max_iter=MAX_ITER, restarts=RESTARTS, stable=None, bundle=None, ftol=1e-6,
+             check_every=CHECK_EVERY):
     """Non-smooth BFGS on ``fun`` (value, gradient) from x0 with a finite value; returns (x, f).
 
     Each run starts with H = I scaled to the first gradient; a run ends when the line search finds
     no decrease, or f falls by less than ``ftol`` (relative) over 10 iterations. ``stable`` (x → bool)
-    may reject an accepted point (it then ends the run at the previous point). ``bundle`` ((x, δ) →
-    gradients of the terms within δ of the max) gives a gradient-sampling step where the BFGS
-    direction fails (at a kink of the max, where BFGS stalls).
+    may reject an accepted point: the run then ends at the point before the first rejected one. It is
+    asked every ``check_every`` accepted points and at the end of a run (about the cost of seven
+    evaluations of the objective each, it dominated the run when asked at every point); where it
+    rejects the last point, the earlier ones are asked in order, so the run ends where a check at
+    every point would have ended it (unless an unstable point is followed by stable ones only).
+    ``bundle`` ((x, δ) → gradients of the terms within δ of the max) gives a gradient-sampling step
+    where the BFGS direction fails (at a kink of the max, where BFGS stalls).
     """
     x = np.asarray(x0, float).ravel()
     f, g = fun(x)
     if not math.isfinite(f):
         return x, math.inf
+    every = max(int(check_every), 1)
     for _ in range(restarts + 1):
         H = np.eye(x.size) * min(1.0, 1.0 / max(np.linalg.norm(g), 1e-12))
         hist = [f]
         f_run0 = f
+        checked, pending = (x, f, g), []  # the last point known stable, the accepted points since
         for _ in range(max_iter):
             ls = _wolfe(fun, x, f, g, -H @ g)
             if ls is None and bundle is not None:
@@ -453,10 +469,16 @@ def bfgs_max(fun, x0, *, max_iter=MAX_ITER, restarts=RESTARTS, stable=None, bund
             if ls is None:
                 break
             t, xn, fn, gn = ls
-            if stable is not None and not stable(xn):
-                break
             s, y = xn - x, gn - g
             x, f, g = xn, fn, gn
+            pending.append((x, f, g))
+            if stable is not None and len(pending) >= every:
+                bad = _first_unstable(stable, pending)
+                if bad is not None:
+                    x, f, g = ([checked] + pending)[bad]
+                    pending = []
+                    break
+                checked, pending = pending[-1], []
             hist.append(f)
             sy = float(s @ y)
             if sy > 1e-16 * np.linalg.norm(s) * np.linalg.norm(y):
@@ -465,6 +487,10 @@ def bfgs_max(fun, x0, *, max_iter=MAX_ITER, restarts=RESTARTS, stable=None, bund
                 H = V @ H @ V.T + rho * np.outer(s, s)
             if len(hist) > 10 and hist[-11] - f <= ftol * abs(f):
                 break
+        if stable is not None and pending:
+            bad = _first_unstable(stable, pending)
+            if bad is not None:
+                x, f, g = ([checked] + pending)[bad]
         if f_run0 - f <= ftol * abs(f):
             break  # the restart found nothing new
     return x, f
