@@ -47,6 +47,28 @@ def test_bfgs_max_minimises_a_nonsmooth_max():
     np.testing.assert_allclose(x, [1.0, -3.0], atol=1e-4)
 
 
+def _rosenbrock(x):
+    f = (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2
+    return f, np.array([-2 * (1 - x[0]) - 400 * x[0] * (x[1] - x[0] ** 2), 200 * (x[1] - x[0] ** 2)])
+
+
+@pytest.mark.parametrize("limit", [0.3, 0.9, 2.0])
+def test_bfgs_max_sparse_stability_checks_end_where_every_check_would(limit):
+    # the stability check, asked every k accepted points, ends the run at the point before the first rejected one,
+    # as a check at every point does; from (−1.2, 1) BFGS crosses x₁ = 0.3 and 0.9 on the way to (1, 1)
+    ends = {}
+    for k in (1, 3, 10):
+        calls = []
+        stable = lambda x: calls.append(1) is None and x[0] < limit
+        x, f = bfgs_max(_rosenbrock, np.array([-1.2, 1.0]), stable=stable, check_every=k, max_iter=200, restarts=0)
+        ends[k] = (x, f, len(calls))
+    for k in (3, 10):
+        np.testing.assert_array_equal(ends[k][0], ends[1][0])
+    assert ends[1][0][0] < limit and ends[10][2] < ends[1][2]
+    if limit > 1:
+        np.testing.assert_allclose(ends[1][0], [1.0, 1.0], atol=1e-4)
+
+
 def test_balancing_keeps_the_transfer_function():
     rng = np.random.default_rng(0)
     Ac = -np.diag([1.0, 3.0, 10.0]) + 0.3 * rng.standard_normal((3, 3))
