@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from jaxdelay import Controller, analyze, make_system, spectral_abscissa
-from jaxdelay.synthesis._norm_design import (balance_controller, bfgs_max, certify_controller, min_norm_convex, norm_design)
+from jaxdelay.synthesis._norm_design import (balance_controller, bfgs_max, certify_controller, hinf_delay_free,
+                                             min_norm_convex, norm_design)
 
 H_MAX = 0.1
 
@@ -67,6 +68,33 @@ def test_bfgs_max_sparse_stability_checks_end_where_every_check_would(limit):
     assert ends[1][0][0] < limit and ends[10][2] < ends[1][2]
     if limit > 1:
         np.testing.assert_allclose(ends[1][0], [1.0, 1.0], atol=1e-4)
+
+
+def _dense_peak(A, B, C, D, w):
+    G = C @ np.linalg.solve(1j * w[:, None, None] * np.eye(A.shape[0]) - A, B) + D
+    s = np.linalg.svd(G, compute_uv=False)[:, 0]
+    return s.max(), w[np.argmax(s)]
+
+
+def test_hinf_delay_free_against_a_dense_frequency_grid():
+    rng = np.random.default_rng(3)
+    w = np.concatenate([[0.0], np.logspace(-3, 3, 30001)])
+    for _ in range(20):
+        n, q, r = rng.integers(2, 7), rng.integers(1, 4), rng.integers(1, 4)
+        A = rng.standard_normal((n, n))
+        A -= (np.linalg.eigvals(A).real.max() + rng.uniform(0.05, 1.0)) * np.eye(n)
+        B, C, D = rng.standard_normal((n, q)), rng.standard_normal((r, n)), 0.3 * rng.standard_normal((r, q))
+        g, wp = hinf_delay_free(A, B, C, D)
+        ref, _ = _dense_peak(A, B, C, D, w)
+        # σ_max at a frequency (never above the norm) and at least the dense grid's peak
+        assert ref * (1 - 1e-9) <= g <= ref * (1 + 1e-3)
+        assert g == pytest.approx(_dense_peak(A, B, C, D, np.array([wp]))[0], rel=1e-12)
+    # a lightly damped resonance, ζ = 1e-3, ω = 5: 1/(s² + 2ζωs + ω²) peaks at ω√(1 − 2ζ²), 1/(2ζω²√(1 − ζ²))
+    A = np.array([[0.0, 1.0], [-25.0, -0.01]])
+    g, wp = hinf_delay_free(A, np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]), np.zeros((1, 1)))
+    assert g == pytest.approx(1 / (2e-3 * 25 * np.sqrt(1 - 1e-6)), rel=1e-8)
+    assert wp == pytest.approx(5 * np.sqrt(1 - 2e-6), rel=1e-6)
+    assert hinf_delay_free(-A, np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)))[0] == math.inf
 
 
 def test_balancing_keeps_the_transfer_function():

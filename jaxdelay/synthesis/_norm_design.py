@@ -14,13 +14,16 @@ optimization via quasi-Newton methods", Math. Program. 141), which keeps working
 maxima, restarted a few times from its end point. The gradient is the one of the active term
 (``jax.grad`` of :func:`jaxdelay.hinf_norm`, the envelope theorem). The norm is ``inf`` where a loop
 is unstable, so the line search never accepts a destabilising step; accepted points are also checked
-on a finer delay grid with :func:`jaxdelay.spectral_abscissa` (a check only, its gradient is not used).
+on a finer delay grid with :func:`jaxdelay.spectral_abscissa` (a check only, its gradient is not used), every
+CHECK_EVERY points and at the end of a run, and not where the small-gain objective below its level proves it.
 
 Two changes of objective serve the dynamics-started DOF design (issue 29), whose controller must then be
 certified for *time-varying* delays: a damping floor (every loop shifted by σ, :func:`_shifted`), and
 ``small_gain``: the norm of the small-gain system of the delay, (w, q) ↦ (z, γ̂·h_max·ẋ) with a
 diagonal scaling optimised with the controller (:func:`_small_gain`), instead of the constant-delay
-norms, whose minimiser the any-rate certificates need not cover. The reported ``norm`` is always the
+norms, whose minimiser the any-rate certificates need not cover. The small-gain systems are delay-free, so
+their norm is computed by the level-set method (:func:`hinf_delay_free`, NumPy, ~1 ms) rather than by the
+frequency search of :func:`jaxdelay.hinf_norm` (~20 ms). The reported ``norm`` is always the
 constant-delay norm of the controller found (a lower bound).
 
 With a controller structure (:mod:`jaxdelay.structures`: Masked, Decentralized, PI, PID) the variables are θ of
@@ -61,6 +64,7 @@ MARGIN = 0.05
 TIE_RTOL = 1e-3  # end values of the small-gain objective this close count as a tie (broken by the constant-delay norm)
 SMALL_GAIN_ROUNDS = 4  # runs of the small-gain objective, each at the level the last one reached
 CHECK_EVERY = 10  # accepted BFGS points per stability check (a check on N_CHECK delays costs ~7 evaluations)
+SMALL_GAIN_PROOF = 1e-3  # a small-gain value this far (relative) below its level stands for the stability check
 
 
 @dataclasses.dataclass
@@ -214,6 +218,64 @@ def _values(plant: System, g: _Grids, robust: bool, x, margin, gh=0.0):
     return jnp.where(jnp.isnan(norm), jnp.inf, norm), w
 
 
+def _sg_loops(plant: System, g: _Grids, x, gh):
+    """The small-gain systems (A, B, C, D) of every vertex (delay-free: their A_h is zero)."""
+    cl = _objective_loops(plant, x, g.alpha, gh, True)
+    return cl.A, cl.B, cl.C, cl.D
+
+
+def _smax_at(A, B, C, D, w: float) -> float:
+    G = C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D
+    return float(np.linalg.svd(G, compute_uv=False)[0])
+
+
+def hinf_delay_free(A, B, C, D, rtol: float = 1e-9, max_iter: int = 40):
+    """(‖G‖∞, peak frequency) of the delay-free system (A, B, C, D); (inf, NaN) unless A is Hurwitz.
+
+    The level-set method of Boyd and Balakrishnan (1990) and Bruinsma and Steinbuch (1990): from a lower
+    bound γ (ω = 0, ∞ and the most lightly damped pole), the frequencies where σ_max(G(jω)) = (1 + 2·rtol)γ
+    are the imaginary eigenvalues of a Hamiltonian matrix; σ_max at the midpoints of those intervals is the
+    next bound, until none lies above. Quadratic convergence, a few 2n × 2n eigenvalue problems: the
+    small-gain objective's norm, on the delay-free systems of :func:`_small_gain`, costs ~1 ms (NumPy) where
+    the frequency search of :func:`jaxdelay.hinf_norm` took ~20 ms, and has no grid that can miss a peak.
+    The value is σ_max at a frequency, so never above the norm (a lower bound accurate to ``rtol``, unless an
+    imaginary eigenvalue is missed by the tolerance on its real part, when it stops at the bound reached).
+    ``inf`` as the frequency: the peak is the ω → ∞ limit σ_max(D).
+    """
+    A, B, C, D = (np.asarray(M, float) for M in (A, B, C, D))
+    lam = np.linalg.eigvals(A)
+    if not np.all(np.isfinite(lam)) or lam.real.max() >= 0 or not (np.all(np.isfinite(B)) and np.all(np.isfinite(C))
+                                                                   and np.all(np.isfinite(D))):
+        return math.inf, math.nan
+    damp = np.abs(lam.imag) / np.maximum(np.abs(lam), 1e-300)
+    cand = [0.0, float(abs(lam[int(np.argmax(damp))].imag))]
+    vals = [_smax_at(A, B, C, D, w) for w in cand]
+    i = int(np.argmax(vals))
+    best, wp = vals[i], cand[i]
+    sd = float(np.linalg.svd(D, compute_uv=False)[0]) if D.size else 0.0
+    if sd > best:
+        best, wp = sd, math.inf
+    if not best > 0:
+        return 0.0, 0.0
+    Iq, Ir = np.eye(D.shape[1]), np.eye(D.shape[0])
+    for _ in range(max_iter):
+        g = (1 + 2 * rtol) * best
+        Ri = np.linalg.inv(g * g * Iq - D.T @ D)
+        Ab = A + B @ Ri @ D.T @ C
+        H = np.block([[Ab, B @ Ri @ B.T], [-C.T @ (Ir + D @ Ri @ D.T) @ C, -Ab.T]])
+        ev = np.linalg.eigvals(H)
+        im = np.sort(ev.imag[(np.abs(ev.real) <= 1e-8 * (1 + np.abs(ev))) & (ev.imag >= 0)])
+        if len(im) < 2:
+            break
+        mids = 0.5 * (im[:-1] + im[1:])
+        v = [_smax_at(A, B, C, D, w) for w in mids]
+        j = int(np.argmax(v))
+        if not v[j] > best:
+            break
+        best, wp = v[j], float(mids[j])
+    return best, wp
+
+
 def _fine(plant: System, g: _Grids, x):
     """The largest norm on the check delays with the denser frequency search (the reported bound)."""
     import jax.numpy as jnp
@@ -276,6 +338,8 @@ class _Objective:
         self.margin = float(margin)  # the shift σ of the objective's loops (see _shifted); changed without a recompile
         self.gh = 0.0  # γ̂·h_max of the small-gain objective (_small_gain); 0: the constant-delay norms
         self._values = jax.jit(partial(_values, plant, g, self.robust))
+        self._sg_loops = jax.jit(partial(_sg_loops, plant, g))
+        self._w_inf = 1e8 * (1.0 + float(np.abs(np.asarray(g.wgrid)).max()))  # "ω = ∞" where σ_max(D) is the peak
         self._fine = jax.jit(partial(_fine, plant, g))
         self._grad = jax.jit(jax.grad(partial(_active, plant, self.robust)))
         self._terms = jax.jit(partial(_all_terms, plant, g, self.robust))
@@ -284,12 +348,13 @@ class _Objective:
         self.delays, self.check = np.asarray(g.delays), np.asarray(g.check)
         self.shape, self.count = (plant.m, plant.p), 0
         self.size, self.n = plant.m * plant.p, plant.n
+        self.h_max = float(h_max)
 
     def __call__(self, x):
         """(f, ∇f) at x (the gradient of the active vertex and delay); (inf, NaN) where unstable."""
         self.count += 1
         x = np.asarray(x, float)
-        g, w = (np.asarray(v, float) for v in self._values(x, self.margin, self.gh))
+        g, w = self._norms(x)
         i, k = np.unravel_index(int(np.argmax(g)), g.shape)
         f = float(g[i, k])
         if not math.isfinite(f):
@@ -299,11 +364,23 @@ class _Objective:
             return math.inf, np.full(x.shape, np.nan)
         return f, grad
 
+    def _norms(self, x):
+        """The norm of every (vertex, delay) loop and its peak frequency, (loops, delays) each. The small-gain
+        objective's systems are delay-free: their norms by :func:`hinf_delay_free` (on the loops shifted by
+        the margin), the constant-delay loops' by the frequency search of :func:`_values`."""
+        if not self.robust:
+            return tuple(np.asarray(v, float) for v in self._values(x, self.margin, self.gh))
+        A, B, C, D = (np.asarray(v, float) for v in self._sg_loops(x, self.gh))
+        out = [hinf_delay_free(a + self.margin * np.eye(a.shape[0]), b, c, e) for a, b, c, e in zip(A, B, C, D)]
+        g = np.array([[v] for v, _ in out], float)
+        w = np.array([[self._w_inf if math.isinf(f) else f] for _, f in out], float)
+        return np.where(np.isnan(g), np.inf, g), w
+
     def bundle(self, x, delta: float):
         """Gradients (k, size) of the terms within ``delta`` of the maximum: the peak of each vertex and
         delay, and the ω = 0 value of each vertex (delay-independent, a frequent rival of the peak)."""
         x = np.asarray(x, float)
-        g, w = (np.asarray(v, float) for v in self._values(x, self.margin, self.gh))
+        g, w = self._norms(x)
         vals, grads = (np.asarray(v, float) for v in self._terms(x, w, self.margin, self.gh))
         self.count += 1
         f = float(g.max())
@@ -315,7 +392,20 @@ class _Objective:
         return float(self._fine(np.asarray(x, float)))
 
     def stable(self, x) -> bool:
+        """Whether every frozen loop on the check delays has spectral abscissa < 0 (~7 evaluations' cost)."""
         return bool(float(self._abscissa(np.asarray(x, float))) < 0)
+
+    def stable_along(self, x) -> bool:
+        """:meth:`stable` for the BFGS runs: the small-gain objective below its level γ̂ (by a margin of
+        SMALL_GAIN_PROOF) implies it, so the check is skipped there. The small-gain theorem: a value below
+        γ̂ bounds the gain of the delay channel q ↦ h_max·T·ẋ below 1, and ‖Δ‖ ≤ h_max for every delay in
+        [0, h_max] (:func:`_small_gain`), so the loop is stable for all of them, constant ones included; the
+        value of the shifted loops bounds that of the loops themselves (:func:`_shifted`)."""
+        if self.robust and self.gh > 0:
+            g, _ = self._norms(x)
+            if float(g.max()) < (self.gh / self.h_max) * (1 - SMALL_GAIN_PROOF):
+                return True
+        return self.stable(x)
 
 
 class _InTheta:
@@ -365,6 +455,9 @@ class _InTheta:
 
     def stable(self, x) -> bool:
         return self.obj.stable(self.lift(x))
+
+    def stable_along(self, x) -> bool:
+        return self.obj.stable_along(self.lift(x))
 
     def gain(self, x) -> np.ndarray:
         """F̄(θ) of x (exactly of the structure: its fixed entries are F̄₀'s)."""
@@ -713,7 +806,8 @@ def _optimise(obj: _Objective, scored, rows: list, max_iter: int, restarts: int,
     ends = []
     what = "small-gain norm" if obj.robust else "constant-delay norm"
     for k, (origin, F0, f0) in enumerate(scored):
-        x, f = bfgs_max(obj, F0.ravel(), max_iter=max_iter, restarts=restarts, stable=obj.stable, bundle=obj.bundle)
+        x, f = bfgs_max(obj, F0.ravel(), max_iter=max_iter, restarts=restarts, bundle=obj.bundle,
+                        stable=getattr(obj, "stable_along", obj.stable))  # an objective without the small-gain skip
         rows.append((origin, f0, f))
         if progress is not None:
             progress({"iteration": obj.count, "phase": f"norm design, start {k + 1}/{len(scored)}: {what} "
