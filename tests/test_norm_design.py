@@ -95,6 +95,9 @@ def test_hinf_delay_free_against_a_dense_frequency_grid():
     assert g == pytest.approx(1 / (2e-3 * 25 * np.sqrt(1 - 1e-6)), rel=1e-8)
     assert wp == pytest.approx(5 * np.sqrt(1 - 2e-6), rel=1e-6)
     assert hinf_delay_free(-A, np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)))[0] == math.inf
+    # overflow (a line search's far trial point) reads as unstable, never as a small value
+    huge = np.array([[-1e300, 1e300], [0.0, -1.0]])
+    assert hinf_delay_free(huge, np.full((2, 1), 1e300), np.full((1, 2), 1e300), np.zeros((1, 1)))[0] == math.inf
 
 
 def test_balancing_keeps_the_transfer_function():

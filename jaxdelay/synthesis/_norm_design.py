@@ -240,9 +240,18 @@ def hinf_delay_free(A, B, C, D, rtol: float = 1e-9, max_iter: int = 40):
     the frequency search of :func:`jaxdelay.hinf_norm` took ~20 ms, and has no grid that can miss a peak.
     The value is σ_max at a frequency, so never above the norm (a lower bound accurate to ``rtol``, unless an
     imaginary eigenvalue is missed by the tolerance on its real part, when it stops at the bound reached).
-    ``inf`` as the frequency: the peak is the ω → ∞ limit σ_max(D).
+    ``inf`` as the frequency: the peak is the ω → ∞ limit σ_max(D). Where the arithmetic overflows (the
+    line search's far trial points) the answer is (inf, NaN) as for an unstable system.
     """
-    A, B, C, D = (np.asarray(M, float) for M in (A, B, C, D))
+    try:
+        with np.errstate(all="ignore"):
+            g, w = _level_set_norm(*(np.asarray(M, float) for M in (A, B, C, D)), rtol, max_iter)
+    except (np.linalg.LinAlgError, ValueError):
+        return math.inf, math.nan
+    return (g, w) if math.isfinite(g) else (math.inf, math.nan)
+
+
+def _level_set_norm(A, B, C, D, rtol, max_iter):
     lam = np.linalg.eigvals(A)
     if not np.all(np.isfinite(lam)) or lam.real.max() >= 0 or not (np.all(np.isfinite(B)) and np.all(np.isfinite(C))
                                                                    and np.all(np.isfinite(D))):
@@ -250,6 +259,8 @@ def hinf_delay_free(A, B, C, D, rtol: float = 1e-9, max_iter: int = 40):
     damp = np.abs(lam.imag) / np.maximum(np.abs(lam), 1e-300)
     cand = [0.0, float(abs(lam[int(np.argmax(damp))].imag))]
     vals = [_smax_at(A, B, C, D, w) for w in cand]
+    if not np.all(np.isfinite(vals)):
+        return math.inf, math.nan
     i = int(np.argmax(vals))
     best, wp = vals[i], cand[i]
     sd = float(np.linalg.svd(D, compute_uv=False)[0]) if D.size else 0.0
@@ -258,17 +269,23 @@ def hinf_delay_free(A, B, C, D, rtol: float = 1e-9, max_iter: int = 40):
     if not best > 0:
         return 0.0, 0.0
     Iq, Ir = np.eye(D.shape[1]), np.eye(D.shape[0])
+    n = A.shape[0]
+    H = np.empty((2 * n, 2 * n))  # the Hamiltonian [[Ab, B R⁻¹ Bᵀ], [−Cᵀ(I + D R⁻¹ Dᵀ)C, −Abᵀ]]
     for _ in range(max_iter):
         g = (1 + 2 * rtol) * best
         Ri = np.linalg.inv(g * g * Iq - D.T @ D)
         Ab = A + B @ Ri @ D.T @ C
-        H = np.block([[Ab, B @ Ri @ B.T], [-C.T @ (Ir + D @ Ri @ D.T) @ C, -Ab.T]])
+        H[:n, :n], H[:n, n:], H[n:, :n], H[n:, n:] = Ab, B @ Ri @ B.T, -C.T @ (Ir + D @ Ri @ D.T) @ C, -Ab.T
+        if not np.all(np.isfinite(H)):
+            return math.inf, math.nan
         ev = np.linalg.eigvals(H)
         im = np.sort(ev.imag[(np.abs(ev.real) <= 1e-8 * (1 + np.abs(ev))) & (ev.imag >= 0)])
         if len(im) < 2:
             break
         mids = 0.5 * (im[:-1] + im[1:])
         v = [_smax_at(A, B, C, D, w) for w in mids]
+        if not np.all(np.isfinite(v)):
+            return math.inf, math.nan
         j = int(np.argmax(v))
         if not v[j] > best:
             break
