@@ -63,7 +63,8 @@ DENSE_GRID = 240      # fixed frequency grid (plant scale) merged into every eva
 MARGIN = 0.05
 TIE_RTOL = 1e-3  # end values of the small-gain objective this close count as a tie (broken by the constant-delay norm)
 SMALL_GAIN_ROUNDS = 4  # runs of the small-gain objective, each at the level the last one reached
-CHECK_EVERY = 10  # accepted BFGS points per stability check (a check on N_CHECK delays costs ~7 evaluations)
+CHECK_EVERY = 25  # accepted BFGS points per stability check (a check on N_CHECK delays costs ~7 evaluations;
+# Example 2, n_c = 2, checks at every 10th point: ~35 % of its norm design, whose value stays above its level)
 SMALL_GAIN_PROOF = 1e-3  # a small-gain value this far (relative) below its level stands for the stability check
 
 
