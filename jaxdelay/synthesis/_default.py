@@ -182,6 +182,9 @@ class _Descent:
         self.g_prev = g_new
         self.trace.append(g_new)
         done, info["window_change"], info["last_step"] = converged(self.trace, rtol_window=self.rtol_window)
+        if not done and self.opts.stall is not None and len(self.trace) > WINDOW \
+                and info["window_change"] <= self.opts.stall:
+            done, info["stalled"] = True, self.opts.stall
         if self.opts.progress:
             self.opts.progress({"iteration": self.opts.it0 + k + 1, "gamma": g_new, "lambda": None, "phase": self.opts.label})
         return done

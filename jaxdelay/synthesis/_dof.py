@@ -167,7 +167,7 @@ def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions
             return r
         cert = r2.certificate
     else:
-        r2 = _design_sof(system, plant, True, h_max, d, gamma, opts, count, start_cert=cert)
+        r2 = _design_sof(system, plant, True, h_max, d, gamma, opts, count, start_cert=cert, stall=DYN_STALL)
     g2 = r2.gamma if r2.certified else cert.gamma
     r.extra["dynamics_started_gamma"] = g2
     if g2 >= (r.gamma if r.certified else math.inf):
@@ -175,6 +175,11 @@ def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions
     return _dynamics_won(system, r, r2, cert, nd.origin, gamma)
 
 
+
+# The stall test of the descent from the norm design's certificate: it stops once γ fell by less than 2 % over the
+# last 5 accepted steps. That descent gains slowly but steadily (Example 3, n_c = 4: 0.3 % a step at iteration 60,
+# 0.27 → 0.166 in 60 steps, ~0.3 s each), so the convergence test (0.02 %) never ends it before the budget.
+DYN_STALL = 0.02
 
 H_STEPS = 6  # steps of the continuation in h_max (see _continued_in_h) ...
 H_DESIGNS = 16  # ... and the most designs it runs (a step that does not certify is halved)

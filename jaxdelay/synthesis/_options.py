@@ -211,6 +211,8 @@ class DescentOptions:
     ----------
     max_iter : steps at most.
     tol : replaces ``RTOL_WINDOW`` in the convergence test (:func:`._default.converged`) when given.
+    stall : when given, the descent also stops (``converged``, ``stalled`` in its info) once γ fell by less than
+        this (relative) over the last ``WINDOW`` accepted steps, whatever its last step.
     gamma_target : stop once γ ≤ this.
     gain_bound, gain_bound_kind, decay, progress : as in :class:`DesignOptions`.
     chain : the solver chain of the step SDPs.
@@ -220,6 +222,7 @@ class DescentOptions:
 
     max_iter: int = 60
     tol: float | None = None
+    stall: float | None = None
     gamma_target: float | None = None
     gain_bound: float | None = None
     gain_bound_kind: str = "spectral"

@@ -14,17 +14,19 @@ POLISH_ROUNDS = 3      # fixed-gain analyses of the end point that may restart t
 PROBE_ITER = 4         # iterations each start gets before the best one is continued alone
 
 
-def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, cond, opts: DesignOptions, count):
+def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, cond, opts: DesignOptions, count,
+                    stall=None):
     """Descend from each start for a few iterations (labelled restarts), then continue the best one until
     :func:`._default.converged` or the budget (``max_iter``), and polish: a fixed-gain analysis of the
     end point re-optimises P, Q, R, S for its gain; when that lowers γ the descent restarts from there.
 
     Returns a dict: cert, history (γ of the chosen start, then every accepted step), iterations,
     solves (``count``, to which every SDP here is added), log, origin, notes, convergence (``stop``,
-    ``window_change``, ``last_step``, ``text``).
+    ``window_change``, ``last_step``, ``text``). ``stall``: the descents' stall test (see
+    :class:`~jaxdelay.synthesis._options.DescentOptions`), None for none.
     """
     budget = max(int(max_iter), 1)
-    steps = DescentOptions.of(opts, gamma_target=gamma)
+    steps = DescentOptions.of(opts, gamma_target=gamma, stall=stall)
     out = {"cert": None, "history": [], "iterations": 0, "solves": count, "log": [], "origin": None, "notes": []}
     if not starts:
         out["convergence"] = None
@@ -103,7 +105,10 @@ def _convergence(info, iterations, budget, g_analysis, g_final):
     stop = info.get("stop", "budget")
     win, last = info.get("window_change", math.inf), info.get("last_step", math.inf)
     pct = lambda x: "n/a" if not math.isfinite(x) else f"{100 * x:.3g} %"
-    if stop == "converged":
+    if stop == "converged" and info.get("stalled") is not None:
+        text = (f"stalled: γ fell by {pct(win)} over the last {WINDOW} iterations, less than the stall threshold "
+                f"{100 * info['stalled']:g} % (the last step: {pct(last)})")
+    elif stop == "converged":
         text = (f"converged: γ fell by {pct(win)} over the last {WINDOW} iterations and by {pct(last)} in the last "
                 f"(stationarity measure; thresholds {100 * RTOL_WINDOW:g} % and {100 * RTOL_STEP:g} %)")
     elif stop == "target":
