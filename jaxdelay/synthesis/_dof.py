@@ -176,10 +176,12 @@ def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions
 
 
 
-# The stall test of the descent from the norm design's certificate: it stops once γ fell by less than 2 % over the
-# last 5 accepted steps. That descent gains slowly but steadily (Example 3, n_c = 4: 0.3 % a step at iteration 60,
-# 0.27 → 0.166 in 60 steps, ~0.3 s each), so the convergence test (0.02 %) never ends it before the budget.
-DYN_STALL = 0.02
+# The stall test of the descent from the norm design's certificate: once γ fell by less than 3 % over the last 5
+# accepted steps, the fixed-controller analysis of its point runs; a clearly better P restarts the descent from it,
+# otherwise the descent goes on without the test (see _probes._continue_and_polish). That descent gains slowly but
+# steadily (Example 3, n_c = 4: 0.3 % a step at iteration 60, 0.27 → 0.166 in 60 steps); restarted at its stalls
+# (iterations 22 and 48) it ends at 0.1247 in the same 60 steps.
+DYN_STALL = 0.03
 
 H_STEPS = 6  # steps of the continuation in h_max (see _continued_in_h) ...
 H_DESIGNS = 16  # ... and the most designs it runs (a step that does not certify is halved)

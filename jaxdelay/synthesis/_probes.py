@@ -88,8 +88,13 @@ def _continue_and_polish(system, plant, dof, best, n, h_max, d, cond, budget, st
             _tally(out, lg, ns, best["idx"])
             hist = hist + h2
         cert, g_an = _finish(system, plant, F, vals, dof, h_max, d, cond, out["solves"])
-        if cert is None or cert.gamma >= hist[-1] * (1 - 10 * RTOL_WINDOW) or info["stop"] == "target" \
-                or out["iterations"] >= budget or rnd == POLISH_ROUNDS:
+        better = cert is not None and cert.gamma < hist[-1] * (1 - 10 * RTOL_WINDOW)
+        if info.get("stalled") is not None and not better and out["iterations"] < budget and rnd < POLISH_ROUNDS:
+            # a stall the analysis does not lift: the descent goes on from its own point, without the stall test
+            # (Example 2, n_c = 2: 0.06 % a step at its first stall, 1.9665 there against 1.9612 at the budget)
+            steps, info = steps.with_(stall=None), {"stop": "budget"}
+            continue
+        if not better or info["stop"] == "target" or out["iterations"] >= budget or rnd == POLISH_ROUNDS:
             break
         # the analysis found a clearly better P for this gain: restart the descent from it
         if progress:
