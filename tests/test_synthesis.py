@@ -180,6 +180,16 @@ def test_convergence_test_needs_window_and_stationarity():
     assert not converged([1.0, 1.0])[0]                # too short to judge
 
 
+def test_stall_text_names_the_stall_not_the_convergence_thresholds():
+    from jaxdelay.synthesis._default import WINDOW
+    from jaxdelay.synthesis._probes import _convergence
+    stalled = _convergence({"stop": "converged", "stalled": 0.03, "window_change": 0.0288, "last_step": 0.0047},
+                           22, 60, None, 0.19)
+    assert stalled["text"].startswith("stalled") and "3 %" in stalled["text"] and f"last {WINDOW}" in stalled["text"]
+    plain = _convergence({"stop": "converged", "window_change": 1e-5, "last_step": 1e-6}, 22, 60, None, 0.19)
+    assert plain["text"].startswith("converged") and "stall" not in plain["text"]
+
+
 def test_design_reports_convergence_and_agrees_with_analyze(ex2, sof2):
     """The reported γ is the smallest certified for the final gain: a fixed-gain analysis of that
     gain (analyze, as the CLI runs it) gives exactly the γ the design recorded for it, and no less
