@@ -70,10 +70,9 @@ def _design_dof(system, h_max, d, nc, gamma, opts: DesignOptions, count):
         _fall_back_to(r, start, gamma)  # never worse than the SOF it started from
     r.extra["sof_started_gamma"] = r.gamma if r.certified else None
     if opts.dynamics_on(True) and opts.explore and (gamma is None or not (r.certified and r.gamma <= gamma)):
-        # its descent gets the whole budget (default 60): it starts from a dynamic controller far from its optimum
-        # and the SOF stage's half is not its to share (on Examples 2 and 3 it still gained 0.01–0.7 % per step
-        # at iteration 30); the convergence test ends it earlier where it stalls
-        dyn_opts = dof_opts.with_(max_iter=opts.budget(DEFAULT_MAX_ITER))
+        # its descent gets DYN_ITER iterations (a user's max_iter in all): restarted at its stalls (DYN_STALL) it gets
+        # in 30 what it got in 60 without (Example 3, n_c = 4); the convergence test ends it earlier (Example 2)
+        dyn_opts = dof_opts.with_(max_iter=opts.budget(DYN_ITER))
         r = _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, dyn_opts, cond, count)
     r.iterations += sof.iterations
     r.extra["sof_gamma"] = sof.gamma
@@ -182,6 +181,7 @@ def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions
 # steadily (Example 3, n_c = 4: 0.3 % a step at iteration 60, 0.27 → 0.166 in 60 steps); restarted at its stalls
 # (iterations 22 and 48) it ends at 0.1247 in the same 60 steps.
 DYN_STALL = 0.03
+DYN_ITER = 30  # the descent's budget (a default of 60 before the stall test; see _design_dof)
 
 H_STEPS = 6  # steps of the continuation in h_max (see _continued_in_h) ...
 H_DESIGNS = 16  # ... and the most designs it runs (a step that does not certify is halved)
