@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from jaxdelay import Controller, analyze, make_system, spectral_abscissa
-from jaxdelay.synthesis._norm_design import (balance_controller, bfgs_max, certify_controller, min_norm_convex, norm_design)
+from jaxdelay.synthesis._norm_design import (balance_controller, bfgs_max, certify_controller, hinf_delay_free,
+                                             min_norm_convex, norm_design)
 
 H_MAX = 0.1
 
@@ -45,6 +46,58 @@ def test_bfgs_max_minimises_a_nonsmooth_max():
     x, f = bfgs_max(fun, np.array([4.0, 2.0]), bundle=bundle, max_iter=200)
     assert f < 1e-4
     np.testing.assert_allclose(x, [1.0, -3.0], atol=1e-4)
+
+
+def _rosenbrock(x):
+    f = (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2
+    return f, np.array([-2 * (1 - x[0]) - 400 * x[0] * (x[1] - x[0] ** 2), 200 * (x[1] - x[0] ** 2)])
+
+
+@pytest.mark.parametrize("limit", [0.3, 0.9, 2.0])
+def test_bfgs_max_sparse_stability_checks_end_where_every_check_would(limit):
+    # the stability check, asked every k accepted points, ends the run at the point before the first rejected one,
+    # as a check at every point does; from (−1.2, 1) BFGS crosses x₁ = 0.3 and 0.9 on the way to (1, 1)
+    ends = {}
+    for k in (1, 3, 10):
+        calls = []
+        stable = lambda x: calls.append(1) is None and x[0] < limit
+        x, f = bfgs_max(_rosenbrock, np.array([-1.2, 1.0]), stable=stable, check_every=k, max_iter=200, restarts=0)
+        ends[k] = (x, f, len(calls))
+    for k in (3, 10):
+        np.testing.assert_array_equal(ends[k][0], ends[1][0])
+    assert ends[1][0][0] < limit and ends[10][2] < ends[1][2]
+    if limit > 1:
+        np.testing.assert_allclose(ends[1][0], [1.0, 1.0], atol=1e-4)
+
+
+def _dense_peak(A, B, C, D, w):
+    G = C @ np.linalg.solve(1j * w[:, None, None] * np.eye(A.shape[0]) - A, B) + D
+    s = np.linalg.svd(G, compute_uv=False)[:, 0]
+    return s.max(), w[np.argmax(s)]
+
+
+def test_hinf_delay_free_against_a_dense_frequency_grid():
+    rng = np.random.default_rng(3)
+    w = np.concatenate([[0.0], np.logspace(-3, 3, 30001)])
+    for _ in range(20):
+        n, q, r = rng.integers(2, 7), rng.integers(1, 4), rng.integers(1, 4)
+        A = rng.standard_normal((n, n))
+        A -= (np.linalg.eigvals(A).real.max() + rng.uniform(0.05, 1.0)) * np.eye(n)
+        B, C, D = rng.standard_normal((n, q)), rng.standard_normal((r, n)), 0.3 * rng.standard_normal((r, q))
+        g, wp = hinf_delay_free(A, B, C, D)
+        ref, _ = _dense_peak(A, B, C, D, w)
+        # σ_max at a frequency (never above the norm) and at least the dense grid's peak
+        assert ref * (1 - 1e-9) <= g <= ref * (1 + 1e-3)
+        assert g == pytest.approx(_dense_peak(A, B, C, D, np.array([wp]))[0], rel=1e-12)
+    # a lightly damped resonance, ζ = 1e-3, ω = 5: 1/(s² + 2ζωs + ω²) peaks at ω√(1 − 2ζ²), 1/(2ζω²√(1 − ζ²))
+    A = np.array([[0.0, 1.0], [-25.0, -0.01]])
+    g, wp = hinf_delay_free(A, np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]), np.zeros((1, 1)))
+    assert g == pytest.approx(1 / (2e-3 * 25 * np.sqrt(1 - 1e-6)), rel=1e-8)
+    assert wp == pytest.approx(5 * np.sqrt(1 - 2e-6), rel=1e-6)
+    assert hinf_delay_free(-A, np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)))[0] == math.inf
+    # overflow (a line search's far trial point) reads as unstable, never as a small value
+    huge = np.array([[-1e300, 1e300], [0.0, -1.0]])
+    assert hinf_delay_free(huge, np.full((2, 1), 1e300), np.full((1, 2), 1e300), np.zeros((1, 1)))[0] == math.inf
 
 
 def test_balancing_keeps_the_transfer_function():
