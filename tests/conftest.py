@@ -30,7 +30,7 @@ import pytest
 
 # Resident memory a test worker may keep between tests (MiB): the suite runs in two workers on a 2-core CI machine
 # and must stay within 3 GB in all (issue 26); single tests add up to ~400 MiB on top while they run.
-WORKER_MIB = 900
+WORKER_MIB = 700
 
 
 @pytest.fixture(autouse=True)
@@ -67,7 +67,8 @@ def _count_compile(event, seconds, **_):
 def _memory_log(request):
     """With ``JAXDELAY_TEST_MEMLOG=DIR``: one line per test in ``DIR/<worker>.tsv`` with the resident memory before,
     after and at its peak (``VmHWM``, reset before each test through ``/proc/self/clear_refs``), in MiB, the
-    mappings held, the test's seconds, and the XLA compilations it ran and their seconds (tools/suite_memory.py)."""
+    mappings held, the test's seconds, the XLA compilations it ran and their seconds, and the time it ended
+    (tools/suite_memory.py)."""
     out = os.environ.get("JAXDELAY_TEST_MEMLOG")
     if not out:
         yield
@@ -85,7 +86,7 @@ def _memory_log(request):
     from jaxdelay._xla import map_count
 
     row = (request.node.nodeid, before // 1024, _status_kb("VmRSS:") // 1024, _status_kb("VmHWM:") // 1024,
-           map_count() or -1, round(time.perf_counter() - t0, 2), _compiles[0] - c0[0], round(_compiles[1] - c0[1], 2))
+           map_count() or -1, round(time.perf_counter() - t0, 2), _compiles[0] - c0[0], round(_compiles[1] - c0[1], 2), round(time.time()))
     worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
     with open(os.path.join(out, f"{worker}.tsv"), "a", encoding="utf-8") as f:
         f.write("\t".join(map(str, row)) + "\n")

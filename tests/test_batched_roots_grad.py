@@ -19,6 +19,7 @@ import pytest
 sys.path.insert(0, os.path.dirname(__file__))
 from test_batched_roots import random_systems, ref_polish, ref_roots  # noqa: E402
 
+from jaxdelay import _aot  # noqa: E402
 from jaxdelay.batched import rightmost_roots, spectral_abscissa  # noqa: E402
 
 SEED, COUNT = 13, 200
@@ -125,6 +126,7 @@ def evaluate(seed=SEED, count=COUNT, imag=True):
             res["imag"] = agrees(imag_gradients(P, n), np.array([f[1] for f in fd])) | ~res["complex"]
         for k, v in res.items():
             out.setdefault(k, []).append(v)
+        _aot.trim_staging()   # each n compiles its own shapes: keep the worker's memory to one group's (~0.3 GB)
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
