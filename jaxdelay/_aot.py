@@ -284,7 +284,9 @@ def _write(path: Path, key: str, payload) -> None:
     os.replace(tmp, path)   # atomic: a concurrent reader sees the old file or the whole new one
 
 
-_floor_mib = 0.0   # resident memory just after the last release by memory (release_if_crowded)
+# resident memory (MiB) just after the last trim and the last full release by memory (release_if_crowded)
+_trimmed_mib = _released_mib = 0.0
+TRIM_STEP_MIB = 128   # a process above its bound trims again only after growing this much since its last trim
 
 
 def trim_staging() -> bool:
@@ -321,10 +323,11 @@ def release_if_crowded(fraction: float = 0.5, resident_mib: float | None = None)
     tests): it empties the caches of the whole process (``jax.clear_caches()`` and this module's
     in-memory calls); later calls load the executables again from the persistent cache.
 
-    With ``resident_mib``, a process above that resident memory first empties the staging caches
-    (:func:`trim_staging`, cheap: no executable is lost); if it is still above, and has grown by a quarter
-    since the last such release (so that a process whose own data is that large does not release on every
-    call), it drops the executables too.
+    With ``resident_mib``, a process above that resident memory, and grown by :data:`TRIM_STEP_MIB` since
+    its last trim, empties the staging caches (:func:`trim_staging`: no executable is lost, but what was
+    traced is traced again, so not on every call); if it is still above, and has grown by a quarter since
+    the last full release (so that a process whose own data is that large does not release on every call),
+    it drops the executables too.
 
     Parameters
     ----------
@@ -338,18 +341,18 @@ def release_if_crowded(fraction: float = 0.5, resident_mib: float | None = None)
     bool
         Whether any cache was emptied (False where ``/proc`` cannot be read).
     """
-    global _floor_mib
+    global _trimmed_mib, _released_mib
     from ._xla import map_count, map_limit, resident_mib as current, trim_heap
 
     n, limit = map_count(), map_limit()
     crowded = n is not None and limit is not None and n >= fraction * limit
     if not crowded:
         rss = current() if resident_mib is not None else None
-        if rss is None or rss <= resident_mib:
+        if rss is None or rss <= resident_mib or rss <= _trimmed_mib + TRIM_STEP_MIB:
             return False
         trim_staging()
-        rss = current()
-        if rss <= resident_mib or rss <= 1.25 * _floor_mib:
+        rss = _trimmed_mib = current() or 0.0
+        if rss <= resident_mib or rss <= 1.25 * _released_mib:
             return True
     import gc
 
@@ -360,5 +363,5 @@ def release_if_crowded(fraction: float = 0.5, resident_mib: float | None = None)
     gc.collect()
     trim_heap()
     if resident_mib is not None:
-        _floor_mib = current() or 0.0
+        _released_mib = _trimmed_mib = current() or 0.0
     return True
