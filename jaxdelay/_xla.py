@@ -128,7 +128,7 @@ def trim_heap() -> bool:
 
     XLA frees an executable's memory into the C heap, which keeps it: a process that dropped hundreds of
     executables still shows them in its resident memory until the heap is trimmed (measured: 150 small
-    executables, 940 MiB resident after ``jax.clear_caches()``, 145 MiB after this).
+    executables took a process from 155 MiB to 1093 MiB; 1089 MiB after ``jax.clear_caches()``, 298 MiB after this).
     """
     import ctypes
 
