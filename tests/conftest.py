@@ -86,7 +86,8 @@ def _memory_log(request):
     from jaxdelay._xla import map_count
 
     row = (request.node.nodeid, before // 1024, _status_kb("VmRSS:") // 1024, _status_kb("VmHWM:") // 1024,
-           map_count() or -1, round(time.perf_counter() - t0, 2), _compiles[0] - c0[0], round(_compiles[1] - c0[1], 2), round(time.time()))
+           map_count() or -1, round(time.perf_counter() - t0, 2), _compiles[0] - c0[0], round(_compiles[1] - c0[1], 2),
+           round(time.time()))
     worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
     with open(os.path.join(out, f"{worker}.tsv"), "a", encoding="utf-8") as f:
         f.write("\t".join(map(str, row)) + "\n")
