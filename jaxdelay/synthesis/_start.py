@@ -42,7 +42,10 @@ def search_start(plant: System, h_max: float, *, keep: int = 4, seed: int = 0, a
     if k < BATCH:
         # a large plant: only k gains get delay margins, the first k of the draw whose loops are stable at
         # h = 0 (A + A_h + B_u F C_y Hurwitz at every vertex: necessary, and n × n eigenvalues only)
-        F = _pad(F[np.flatnonzero(_stable_at_zero(plant, F))[:k]], k)[:k]
+        at_zero = np.flatnonzero(_stable_at_zero(plant, F))[:k]
+        if len(at_zero) == 0:
+            return []   # no drawn gain stabilises even the delay-free loops (_pad would pass the empty batch on)
+        F = _pad(F[at_zero], k)
     stable = np.flatnonzero(stability_gap(plant, F, h_max) < 0)
     if len(stable) == 0:
         return []
