@@ -606,9 +606,12 @@ def test_downward_offer_is_taken_however_small_the_gain(tmp_path, monkeypatch):
     _assert_monotone(res)
 
 
-def test_spawned_workers_share_the_compilation_cache(tmp_path):
+def test_spawned_workers_share_the_compilation_cache(tmp_path, monkeypatch):
     """A local worker process gets the coordinator's persistent JAX compilation cache (JAX's
     configuration is not inherited by spawned processes)."""
+    # A user's JAX_COMPILATION_CACHE_DIR reaches the worker through its environment and wins there,
+    # as it does in the coordinator; this test sets the coordinator's folder in-process only.
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
     import concurrent.futures as cf
     import multiprocessing as mp
     import jax
