@@ -211,6 +211,42 @@ def verify(system: System, cert: Certificate, *, interior_samples: int = INTERIO
     return _finish(plant, cert, F, reasons, margins, notes, interior_samples, seed)
 
 
+FLOAT_MARGIN = 0.0  # the relative margin :func:`float_check` asks of every block (no proof at any value)
+
+
+def float_check(system: System, cert: Certificate, margin: float = FLOAT_MARGIN) -> bool:
+    """The verifier's float stage alone: every positivity block's relative λ_min and every vertex block's
+    relative margin after diagonal scaling (the margins :func:`verify` reports) exceed ``margin``.
+
+    Evidence, not a proof: float64 eigenvalues, no exact arithmetic. It ranks candidates that only the one kept
+    needs :func:`verify` for (a design's starts on a large plant: ~3–5 s of exact arithmetic a candidate at
+    order 66, against milliseconds here).
+
+    Parameters
+    ----------
+    system : System
+        The plant (not augmented).
+    cert : Certificate
+        The claimed certificate (its controller is taken to fit the plant; shapes are not checked).
+    margin : float
+        The relative margin asked of each block.
+
+    Returns
+    -------
+    bool
+    """
+    plant, F, cond = cert.plant(system), cert.gain(), cert.condition_obj
+    lk = {}
+    for var in cond.variables():
+        M = np.asarray(cert.lk[var.name], dtype=float)
+        lk[var.name] = 0.5 * (M + M.T) if var.symmetric else M
+    if not all(_rel_margin(M, negative=False) > margin for _, M in cond.positive(lk, NUMPY)):
+        return False
+    coef = cond.coefficients(cert.h_max, cert.d, NUMPY)
+    return all(_jacobi_margin(M) > margin for i in range(plant.n_vertices)
+               for _, M in cond.negative(plant.vertex(i), F, lk, coef, cert.gamma ** 2, ops=NUMPY))
+
+
 def _structure_reasons(cert) -> list[str]:
     """A certificate that declares a controller structure (``structure``) must keep it."""
     declared = cert.extra.get("structure")

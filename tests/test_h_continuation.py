@@ -55,7 +55,7 @@ def test_poor_design_is_continued_and_never_worse(monkeypatch):
     h = 0.45
     plain = design(EX2, h, max_iter=8, starts=1)
     real = _sof._poor
-    monkeypatch.setattr(_sof, "_poor", lambda s, r, hh, g, o: (True, 0.5) if hh == h else (False, 0.0))
+    monkeypatch.setattr(_sof, "_poor", lambda s, r, hh, g, o, **kw: (True, 0.5) if hh == h else (False, 0.0))
     r = design(EX2, h, max_iter=8, starts=1)
     monkeypatch.setattr(_sof, "_poor", real)
     rec = r.extra["h_continuation"]

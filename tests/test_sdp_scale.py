@@ -280,3 +280,72 @@ def test_stall_test_projects_the_recent_rate_over_the_budget_left():
     assert not stalled(hist[:WINDOW], 1)
     fast = [1.0 * (1 - 1e-2) ** k for k in range(WINDOW + 2)]
     assert not stalled(fast, 1) and STALL_RTOL == pytest.approx(2.5e-3)
+
+
+def test_float_ranked_fixed_gain_is_a_proof_only_once_verified():
+    """solve_fixed_gain(exact=False): the same SDP's point, float-checked only and marked so; verified_certificate
+    hands it to the exact verifier (the reference), which accepts it at its γ or a hair above; a γ 10 % below the
+    optimum fails both checks."""
+    import dataclasses
+
+    from jaxdelay.certificate import sof_controller
+    from jaxdelay.lmi._certify import FLOAT_CHECKED
+    from jaxdelay.lmi.analysis import solve_fixed_gain, verified_certificate
+    from jaxdelay.verification import float_check, verify
+
+    s = plant(3)
+    ranked = solve_fixed_gain(s, s, F0, sof_controller(F0), 0.3, None, None, "corollary1", exact=False)
+    exact = solve_fixed_gain(s, s, F0, sof_controller(F0), 0.3, None, None, "corollary1")
+    c = ranked.cert
+    assert c.extra["check"] == FLOAT_CHECKED and ranked.report is None and "check" not in exact.cert.extra
+    assert float_check(s, c) and c.gamma == pytest.approx(exact.cert.gamma, rel=1e-6)
+    v = verified_certificate(s, c)
+    assert "check" not in v.extra and verify(s, v, interior_samples=0).certified
+    assert c.gamma <= v.gamma <= c.gamma * (1 + 1e-3) and verified_certificate(s, v) is v
+    low = dataclasses.replace(exact.cert, gamma=0.9 * exact.cert.gamma)
+    assert not float_check(s, low) and not verify(s, low, interior_samples=0).certified
+
+
+@pytest.mark.parametrize("kept", [False, True])
+def test_design_with_float_ranked_starts_returns_a_verified_certificate(monkeypatch, kept):
+    """Starts ranked by the float check (the rule lowered to order 1, so that Example 2 uses it): the design's
+    certificate is the exact verifier's, also when a start itself is kept (the end point's analysis taken away)."""
+    from jaxdelay import load_system
+    from jaxdelay.synthesis import _probes, _warm, design
+    from jaxdelay.verification import verify
+
+    monkeypatch.setattr(_warm, "RANK_BY_FLOAT_FROM_N", 1)
+    if kept:
+        monkeypatch.setattr(_probes, "_finish", lambda *a: (None, None))
+    s = load_system("paper:2")
+    r = design(s, 0.5, max_iter=2, starts=2)
+    assert r.certified and "check" not in r.certificate.extra
+    assert verify(s, r.certificate, interior_samples=0).certified
+
+
+def test_large_plant_skips_probing_starts_far_above_the_best(monkeypatch):
+    """From order 9 a start more than PROBE_RTOL above the best probe's γ gets no probe steps; below order 9 every
+    start is probed (the paper's plants see no change)."""
+    import types
+
+    from jaxdelay.synthesis import _probes
+    from jaxdelay.synthesis._options import DescentOptions
+    from jaxdelay.types import SolveCount
+
+    probed = []
+
+    def descend(plant, F, vals, h_max, d, opts, info):   # a probe that moves nothing
+        probed.append(float(F[0, 0]))
+        info["stop"] = "budget"
+        return F, vals, [], [], SolveCount()
+
+    monkeypatch.setattr(_probes, "descend", descend)
+    start = lambda g: (types.SimpleNamespace(gamma=g, gain=lambda: np.full((1, 1), g),
+                                             point=types.SimpleNamespace(values=lambda: {"gamma2": g * g})), "screen")
+    gammas = (1.0, 1.0 + _probes.PROBE_RTOL / 2, 1.0 + 2 * _probes.PROBE_RTOL)
+    for n, want in ((_probes.PROBE_FROM_N, gammas[:2]), (_probes.PROBE_FROM_N - 1, gammas)):
+        probed.clear()
+        out = {"solves": SolveCount(), "iterations": 0, "log": []}
+        best = _probes._probe_starts(types.SimpleNamespace(n=n), [start(g) for g in gammas], 0.3, None, 12,
+                                     DescentOptions(), out)
+        assert probed == pytest.approx(list(want)) and best["idx"] == 0

@@ -352,13 +352,15 @@ def _refine(case: _Case, out: FixedGainSolve) -> FixedGainSolve:
 
 
 def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=None, eps=EPS, T=None, rounds: int = 4,
-                     cond_limit: float = 1e4) -> FixedGainSolve:
+                     cond_limit: float = 1e4, exact: bool = True) -> FixedGainSolve:
     """min γ² (or feasibility at γ) for a fixed gain, re-solved in balanced coordinates when needed.
 
     Round 1 solves in the given coordinates (``T``; None = the user's). When the point does not
     verify, the solver reports an inaccurate status, or P̃ has condition number > ``cond_limit``,
     the next round solves again in x = T x̃ with T = P^{-1/2} from the last point (see
-    :func:`transform_system`). The best verified certificate (smallest γ) wins.
+    :func:`transform_system`). The best verified certificate (smallest γ) wins. ``exact=False``: every
+    round's point is float-checked instead (:func:`certify_values`; no report), for candidates that are only
+    ranked: the certificate is no proof until :func:`._certify.verified_certificate` says so.
     """
     best = None  # (cert, report)
     all_attempts, notes, count = [], [], SolveCount()
@@ -371,7 +373,7 @@ def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=Non
         default = chain is None or tuple(chain) == _solvers.DESIGN_CHAIN
         round_chain = chain if (not default or k in (0, rounds - 1)) else ("CLARABEL",)
         status, attempts, vals = _solve_round(plant, condition, eps, T, F, h_max, d, round_chain)
-        cert, report, reasons = _certify_round(system, ctrl, vals, h_max, d, gamma, condition, status, attempts, T)
+        cert, report, reasons = _certify_round(system, ctrl, vals, h_max, d, gamma, condition, status, attempts, T, exact)
         if cert is None and attempts and attempts[-1].solver == "CVXOPT" and status not in _solvers.INFEASIBLE \
                 and not (reasons and reasons[0].startswith("minimum γ")):  # above a requested γ: Clarabel would agree
             # the size rule's CVXOPT point does not verify: this round again with Clarabel first
@@ -379,7 +381,8 @@ def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=Non
             count.add(attempts)
             notes.append(f"a CVXOPT point ({status}) did not verify; solved again with Clarabel")
             status, attempts, vals = _solve_round(plant, condition, eps, T, F, h_max, d, round_chain, lead="CLARABEL")
-            cert, report, reasons = _certify_round(system, ctrl, vals, h_max, d, gamma, condition, status, attempts, T)
+            cert, report, reasons = _certify_round(system, ctrl, vals, h_max, d, gamma, condition, status, attempts, T,
+                                                   exact)
         all_attempts += attempts
         count.add(attempts)
         solver = attempts[-1].solver if attempts else None
@@ -403,13 +406,13 @@ def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=Non
     return FixedGainSolve(None, None, last_reasons, status, solver, all_attempts, g_solver, solve_time, notes, count)
 
 
-def _certify_round(system, ctrl, vals, h_max, d, gamma, condition, status, attempts, T):
+def _certify_round(system, ctrl, vals, h_max, d, gamma, condition, status, attempts, T, exact=True):
     """:func:`certify_values` of one round's point (None, None, [] after an infeasible status: nothing to check)."""
     if status in _solvers.INFEASIBLE:
         return None, None, []
     solver = attempts[-1].solver if attempts else None
     extra = {"solver": solver, "status": status, "coordinates": "balanced" if T is not None else "given"}
-    return certify_values(system, ctrl, vals, h_max, d, gamma, condition, extra)
+    return certify_values(system, ctrl, vals, h_max, d, gamma, condition, extra, exact=exact)
 
 
 def _solve_round(plant, condition, eps, T, F, h_max, d, chain, lead=None):
@@ -424,7 +427,7 @@ def _better(best, cert, report, status):
     """(cert, report) of the smaller verified γ of ``best`` and this round's."""
     if cert is None:
         return best
-    if status in _solvers.INACCURATE:
+    if status in _solvers.INACCURATE and report is not None:
         report.notes.append(f"solver status was {status}; the certificate verified regardless")
     return (cert, report) if best is None or cert.gamma < best[0].gamma * (1 - 1e-9) else best
 

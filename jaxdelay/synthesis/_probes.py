@@ -5,13 +5,17 @@ import math
 
 
 from ..lmi import DESIGN_CHAIN
-from ..lmi.analysis import certify_values, solve_fixed_gain
+from ..lmi.analysis import certify_values, solve_fixed_gain, verified_certificate
 from ._warm import _ctrl
 from ._options import DescentOptions, DesignOptions
 from ._default import RTOL_STEP, RTOL_WINDOW, STALL_RTOL, WINDOW, descend
 
 POLISH_ROUNDS = 3      # fixed-gain analyses of the end point that may restart the descent (P re-optimised)
 PROBE_ITER = 4         # iterations each start gets before the best one is continued alone
+PROBE_FROM_N = 9       # plant orders from which a start far above the best probe is not probed ...
+PROBE_RTOL = 2e-2      # ... when its γ exceeds the best probe's by this (relative). Measured at n = 16: a start
+# 10 % above moved by 10⁻⁶ in its 4 probe steps (4 SDPs, ~13 s at load 2–4), the descent's steps there gain
+# 10⁻⁴ each
 
 
 def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, cond, opts: DesignOptions, count,
@@ -36,7 +40,12 @@ def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, cond,
     cert, hist, info, g_an = _continue_and_polish(system, plant, dof, best, len(starts), h_max, d, cond, budget, steps,
                                                   out)
     cbest = min([x for x in (cert, best["c0"]) if x is not None], key=lambda x: x.gamma)
+    if cbest is best["c0"]:   # a start kept as it is: a float-checked one (a large plant's) is verified now
+        cbest = verified_certificate(system, cbest) or cert
     out["cert"] = cbest
+    if cbest is None:
+        out["convergence"] = _convergence(info, out["iterations"], budget, g_an, None)
+        return out
     out["history"] = hist + ([cbest.gamma] if cbest.gamma < hist[-1] else [])
     out["convergence"] = _convergence(info, out["iterations"], budget, g_an, cbest.gamma)
     return out
@@ -56,6 +65,8 @@ def _probe_starts(plant, starts, h_max, d, budget, steps, out) -> dict:
     n, progress = len(starts), steps.progress
     probes = []
     for idx, (c0, origin) in enumerate(starts):
+        if probes and plant.n >= PROBE_FROM_N and c0.gamma > (1 + PROBE_RTOL) * min(p["hist"][-1] for p in probes):
+            continue
         label = f"start {idx + 1}/{n}" + ("" if n == 1 else f": {origin}")
         if progress and idx:
             progress({"iteration": out["iterations"], "gamma": c0.gamma, "lambda": None,

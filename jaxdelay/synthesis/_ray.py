@@ -12,9 +12,6 @@ from ._warm import _within_bound
 
 
 RAY_DECADES = 4       # the ray search probes the best start's gain ×10, ×100, … (this many decades up)
-
-
-RAY_DECADES = 4       # the ray search probes the best start's gain ×10, ×100, … (this many decades up)
 RAY_MAX_GAIN = 10 ** 4.5  # … up to the screen's largest gain magnitude (the ×√10 climb after it is not capped)
 
 
@@ -60,7 +57,8 @@ class _RayProbe:
             F = self.base + (F0 - self.base) * 10 ** (k / 2)
             if _within_bound(F, opts.gain_bound, opts.gain_bound_kind):
                 near = self.certs[min(self.certs, key=lambda j: abs(j - k))]  # balanced by the nearest probe's P
-                c, _ = _warm._cert_start(system, plant, F, dof, h_max, d, cond, count, T=balancing_transform(near.P))
+                c, _ = _warm._cert_start(system, plant, F, dof, h_max, d, cond, count, T=balancing_transform(near.P),
+                                         exact=not _warm._ranked(plant))
                 if c is not None:
                     self.certs[k] = c
         return self.certs.get(k)

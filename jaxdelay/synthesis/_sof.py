@@ -102,7 +102,7 @@ def _design_sof_h(system, h_max, d, gamma, opts: DesignOptions, count, warm_F):
     for frac in H_BACK:
         h0 = h_max * frac
         r0 = _design_sof(system, system, False, h0, d, None, opts, count, warm_F=warm_F)
-        p0, g0 = _poor(system, r0, h0, None, opts)
+        p0, g0 = _poor(system, r0, h0, None, opts, gap_needed=True)
         rec["probes"].append({"h_max": h0, "gamma": r0.gamma, "gap": g0})
         if r0.certified and not p0 and (gap is None or g0 < gap / 2):
             break
@@ -122,20 +122,23 @@ def _design_sof_h(system, h_max, d, gamma, opts: DesignOptions, count, warm_F):
 
 
 
-def _poor(system, r, h_max, gamma, opts: DesignOptions):
+def _poor(system, r, h_max, gamma, opts: DesignOptions, gap_needed: bool = False):
     """(poor, relative gap of γ over its gain's constant-delay lower bound or None): a design is poor when
     it reached no requested γ and either certified nothing or certified γ > (1 + POOR_GAP) × that lower
     bound with fewer than ``opts.starts`` certified starts (the start search struggled). Never for a
-    design that explores nothing (continuation steps, sweeps)."""
+    design that explores nothing (continuation steps, sweeps). The gap is None, not computed, for a design
+    with enough certified starts unless ``gap_needed``."""
     if not opts.explore or (r.certified and gamma is not None):
         return False, None
     if r.certificate is None:
         return True, None
+    few = (r.start or {}).get("certified_starts", 0) < max(opts.starts, 1)
+    if not few and not gap_needed:   # not poor whatever the gap: its lower bound (18 s at n = 16) is not computed
+        return False, None
     from ..bounds import frozen_norm
 
     lb = frozen_norm(system, r.certificate.gain(), h_max)
     gap = r.certificate.gamma / lb - 1 if math.isfinite(lb) and lb > 0 else None
-    few = (r.start or {}).get("certified_starts", 0) < max(opts.starts, 1)
     return gap is not None and gap > POOR_GAP and few, gap
 
 
@@ -204,7 +207,7 @@ def _screen(system, plant, dof, h_max, d, cond, opts: DesignOptions, warm_F, can
     for lb, F in screened:
         if not _within_bound(F, opts.gain_bound, opts.gain_bound_kind):
             continue
-        c, _ = _warm._cert_start(system, plant, F, dof, h_max, d, cond, count)
+        c, _ = _warm._cert_start(system, plant, F, dof, h_max, d, cond, count, exact=not _warm._ranked(plant))
         if c is not None:
             candidates.append((c, f"screen (lower bound {lb:.4g})"))
         if len(candidates) >= opts.starts:

@@ -84,10 +84,24 @@ def _warm_certificate(system, warm_start, warm_F, h_max, d, cond: str, d_min=Non
 
 
 
-def _cert_start(system, plant, F, dof, h_max, d, cond, count: SolveCount, T=None):
+RANK_BY_FLOAT_FROM_N = 9
+"""Plant orders (of the LMI's plant) from which a design's screened starts and ray probes are float-checked only
+(:func:`_cert_start` with ``exact=False``): they are only ranked, and the exact verifier decides the one a design
+keeps (:func:`jaxdelay.lmi.analysis.verified_certificate`). At n = 16 the exact verification of a candidate costs
+2–5 s (order-66 blocks), 13 of them 28 s of a 202 s design (load 2–4); the paper's plants (n ≤ 4) stay exact."""
+
+
+def _ranked(plant) -> bool:
+    """Whether candidates on ``plant`` are float-checked (:data:`RANK_BY_FLOAT_FROM_N`)."""
+    return plant.n >= RANK_BY_FLOAT_FROM_N
+
+
+def _cert_start(system, plant, F, dof, h_max, d, cond, count: SolveCount, T=None, exact=True):
     """(certificate or None, reasons) of a fixed-gain SDP for ``F`` (first in the coordinates x = T x̃
-    when ``T`` is given); its solves are added to ``count``."""
-    out = solve_fixed_gain(system, plant, F, _ctrl(system, F, dof), h_max, d, None, cond, T=T, chain=DESIGN_CHAIN)
+    when ``T`` is given); its solves are added to ``count``. ``exact=False``: the certificate is float-checked
+    only (no proof, see :data:`RANK_BY_FLOAT_FROM_N`)."""
+    out = solve_fixed_gain(system, plant, F, _ctrl(system, F, dof), h_max, d, None, cond, T=T, chain=DESIGN_CHAIN,
+                           exact=exact)
     count += out.count
     return out.cert, out.reasons
 
