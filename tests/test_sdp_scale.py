@@ -349,3 +349,25 @@ def test_large_plant_skips_probing_starts_far_above_the_best(monkeypatch):
         best = _probes._probe_starts(types.SimpleNamespace(n=n), [start(g) for g in gammas], 0.3, None, 12,
                                      DescentOptions(), out)
         assert probed == pytest.approx(list(want)) and best["idx"] == 0
+
+
+@pytest.mark.parametrize("condition, d", [(None, None), (None, 0.5), ("wirtinger", None), ("bessel-legendre-2", 0.3)])
+def test_data_by_unknown_equals_the_full_stack(condition, d):
+    """FixedGainData evaluates the builder one LK matrix at a time; the blocks are, bit for bit, those of one
+    evaluation on the full stack of unit points (every matrix stacked at once), and its rows are those data."""
+    from jaxdelay.lmi._builders import EPS
+    from jaxdelay.lmi._conic import STACKED, psd_rows
+
+    s = plant(3)
+    cond = get_condition(condition, dof=False, d=d)
+    fg = FixedGainData(s, cond, EPS)
+    F = np.array([[0.3, -0.2]])
+    coef = cond.coefficients(0.3, d, NUMPY)
+    blocks = lambda lk, g2, ops: [(-1.0, M) for i in range(s.n_vertices)
+                                  for _, M in cond.negative(s.vertex(i), F, lk, coef, g2, ops=ops)]
+    got, ref = fg._by_unknown(blocks), blocks(fg.lk, fg.g2, STACKED)
+    assert len(got) == len(ref) and all(np.array_equal(a, np.asarray(b)) for (_, a), (_, b) in zip(got, ref))
+    data = fg.data(F, coef)
+    first = psd_rows(np.asarray(ref[0][1]), -1.0, EPS)[0]
+    npos = sum(k * (k + 1) // 2 for _, M in cond.positive(fg.lk, STACKED) for k in [np.shape(M)[-1]])
+    assert np.array_equal(data.A.toarray()[npos:npos + len(first)], first)

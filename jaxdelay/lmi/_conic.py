@@ -172,7 +172,7 @@ class FixedGainData:
         checked against the unstacked evaluation at the random point ``_probe``; None (and
         :attr:`stackable` False from then on) when the builder raises on stacks or the two disagree."""
         try:
-            stacked = blocks(self.lk, self.g2, STACKED)
+            stacked = self._by_unknown(blocks)
         except (ValueError, IndexError, TypeError):  # a builder that does not broadcast over stacks
             stacked = None
         ref = None if stacked is None else blocks(self._probe_mats, self._probe_g2, STACKED)  # 2-D: unstacked
@@ -186,6 +186,39 @@ class FixedGainData:
                 self.stackable = False
                 return None
             out.append(psd_rows(M, sign, self.eps))
+        return out
+
+    def _by_unknown(self, blocks):
+        """``blocks(self.lk, self.g2, STACKED)``, the same values, evaluated one LK matrix at a time: that matrix on
+        the stack of its own unit points, every other one a 2-D zero (then γ² on its two points). A term of another
+        matrix is then one 2-D product, not one per unit point of every matrix (the builders' selector products,
+        E'XE, are most of the data's cost: Wirtinger, n = 12, 1033 unknowns). Each matrix's points are the rows of
+        the full stack where the other matrices are zero, so every value is the full stack's."""
+        zero = {name: np.zeros(shp) for name, shp, _ in self.vars}
+        parts = []
+        for (name, shp, _), E in zip(self.vars, self.bases):
+            S = np.zeros((1 + len(E),) + shp)
+            S[1:] = E
+            parts.append(blocks(dict(zero, **{name: stack(S)}), 0.0, STACKED))
+        g2 = np.zeros((2, 1, 1))
+        g2[1] = 1.0
+        parts.append(blocks(zero, stack(g2), STACKED))
+        widths = [len(E) for E in self.bases] + [1]
+        out = []
+        for b, (sign, M0) in enumerate(parts[0]):
+            M0 = np.asarray(M0)
+            k = M0.shape[-1]
+            full = np.empty((1 + self.size, k, k))
+            full[0] = M0[0] if M0.ndim == 3 else M0
+            row = 1
+            for part, w in zip(parts, widths):
+                if len(part) != len(parts[0]):
+                    raise ValueError("the blocks differ between evaluations")
+                M = np.asarray(part[b][1])
+                # a matrix that does not enter the block leaves it 2-D: its unit points give the constant part
+                full[row:row + w] = M[1:] if M.ndim == 3 else M
+                row += w
+            out.append((sign, full))
         return out
 
     def _agrees(self, M, R) -> bool:
