@@ -3,10 +3,10 @@
     python benchmarks/design_scale_profile.py --n 16 [--profile out.prof]
 
 The design of the ``design SOF paper (default)`` row of ``jaxdelay bench --section scale`` (the section's plant,
-h_max = 0.3, ``Descent()``, after the untimed loading of the screens' programs): one line per accepted descent
-iteration (seconds since the design's start, γ, phase), then one JSON line (wall, certified γ, iterations, SDPs,
-stop, the starts) and, per phase, the seconds of the stages that matter at large n (the start screen, the starts'
-and ray search's fixed-gain SDPs, the exact verifier, the descent), from ``cProfile``.
+h_max = 0.3, ``Descent()``, after the untimed loading of the screens' programs, with the program's XLA flags): one
+line per accepted descent iteration (seconds since the design's start, γ, phase), then one JSON line (wall,
+certified γ, iterations, SDPs, stop, the starts) and, per phase, the seconds of the stages that matter at large n
+(the start screen, the starts' and ray search's fixed-gain SDPs, the exact verifier, the descent), from ``cProfile``.
 """
 from __future__ import annotations
 
@@ -25,6 +25,9 @@ STAGES = {"search_start": "start screen (batched JAX)", "_screen": "screen + its
 
 def main(argv=None):
     sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+    from jaxdelay._xla import configure_program
+
+    configure_program()  # the program's XLA flags, as `jaxdelay bench` has them (jaxdelay/_xla.py); before JAX loads
     import jax
     jax.config.update("jax_enable_x64", True)
     import jaxdelay as jd
