@@ -99,6 +99,13 @@ def psd_rows(M, sign: float, eps: float):
     return A, b, k
 
 
+BY_UNKNOWN_FROM = 100
+"""Unknowns from which :class:`FixedGainData` evaluates its builder one LK matrix at a time
+(:meth:`FixedGainData._by_unknown`). Measured per data build (the scale section's plant, zero gain): paper n = 2
+1.1 → 1.8 ms, n = 4 1.5 → 2.1 ms (one builder call per matrix costs more than the small stack), n = 8 (109 unknowns)
+9.5 → 9.1 ms, n = 12 95 → 74 ms, Wirtinger n = 4 (121) 20 → 20 ms, n = 8 352 → 237 ms, n = 16 38 → 11 s."""
+
+
 class FixedGainData:
     """The fixed-gain SDP of a condition, min γ² s.t. its positive blocks ⪰ εI and its negative blocks
     ⪯ −εI at every vertex (what :class:`~jaxdelay.lmi._builders.AnalysisProblem` states in cvxpy), as
@@ -172,7 +179,7 @@ class FixedGainData:
         checked against the unstacked evaluation at the random point ``_probe``; None (and
         :attr:`stackable` False from then on) when the builder raises on stacks or the two disagree."""
         try:
-            stacked = self._by_unknown(blocks)
+            stacked = self._by_unknown(blocks) if self.size >= BY_UNKNOWN_FROM else blocks(self.lk, self.g2, STACKED)
         except (ValueError, IndexError, TypeError):  # a builder that does not broadcast over stacks
             stacked = None
         ref = None if stacked is None else blocks(self._probe_mats, self._probe_g2, STACKED)  # 2-D: unstacked
