@@ -373,7 +373,8 @@ def solve_fixed_gain(system, plant, F, ctrl, h_max, d, gamma, cond, *, chain=Non
         default = chain is None or tuple(chain) == _solvers.DESIGN_CHAIN
         round_chain = chain if (not default or k in (0, rounds - 1)) else ("CLARABEL",)
         status, attempts, vals = _solve_round(plant, condition, eps, T, F, h_max, d, round_chain)
-        cert, report, reasons = _certify_round(system, ctrl, vals, h_max, d, gamma, condition, status, attempts, T, exact)
+        cert, report, reasons = _certify_round(system, ctrl, vals, h_max, d, gamma, condition, status, attempts, T,
+                                               exact)
         if cert is None and attempts and attempts[-1].solver == "CVXOPT" and status not in _solvers.INFEASIBLE \
                 and not (reasons and reasons[0].startswith("minimum γ")):  # above a requested γ: Clarabel would agree
             # the size rule's CVXOPT point does not verify: this round again with Clarabel first
