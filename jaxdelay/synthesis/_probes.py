@@ -5,7 +5,7 @@ import math
 
 
 from ..lmi import DESIGN_CHAIN
-from ..lmi.analysis import certify_values, solve_fixed_gain, verified_certificate
+from ..lmi.analysis import FLOAT_CHECKED, certify_values, solve_fixed_gain, verified_certificate
 from ._warm import _ctrl
 from ._options import DescentOptions, DesignOptions
 from ._default import RTOL_STEP, RTOL_WINDOW, STALL_RTOL, WINDOW, descend
@@ -70,7 +70,8 @@ def _probe_starts(plant, starts, h_max, d, budget, steps, out) -> dict:
         label = f"start {idx + 1}/{n}" + ("" if n == 1 else f": {origin}")
         if progress and idx:
             progress({"iteration": out["iterations"], "gamma": c0.gamma, "lambda": None,
-                      "phase": f"restart from {label} (γ of this start)"})
+                      "phase": f"restart from {label} (γ of this start"
+                               + (", float64 check only)" if c0.extra.get("check") == FLOAT_CHECKED else ")")})
         its = budget - out["iterations"] if n == 1 else min(PROBE_ITER, max(budget - out["iterations"], 1))
         info = {}
         F, vals, hist, lg, ns = descend(plant, c0.gain(), c0.point.values(), h_max, d,

@@ -17,7 +17,9 @@ class StartRecord:
     screened : int or None
         Starting gains screened.
     certified_starts : int or None
-        Starts a fixed-gain SDP certified.
+        Starts a fixed-gain SDP certified. From plant order 9 (the LMI's plant) these starts are only
+        float-checked (``jaxdelay.synthesis._warm.RANK_BY_FLOAT_FROM_N``): they rank the candidates, and
+        the exact verifier decides the certificate a design returns.
     chosen : str or None
         The origin of the start the design continued from (e.g. ``"norm design (...)"``).
     """
