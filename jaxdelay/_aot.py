@@ -123,7 +123,24 @@ def cached(jitted, name: str | None = None):
                 _calls[fast] = None
         return jitted(*args, **static)
 
+    def resolve(*args, **static):
+        """A callable of the positional arguments alone, for calls with arguments of these shapes and types and
+        this ``static``: the exported function's call when the cache is on (its key computed once, here, not at
+        every call: ~0.1 ms a call, the cost of a small jitted function), else the jitted function."""
+        f = _lookup(jitted, fname, args, static)[1] if _dir is not None else None
+        if f is None:
+            return functools.partial(jitted, **static)
+
+        def bound(*a):
+            try:
+                return f(*a)
+            except Exception:  # noqa: BLE001 - as in call: never worse than plain jit
+                stats["fallbacks"] += 1
+                return jitted(*a, **static)
+        return bound
+
     call.jitted = jitted
+    call.resolve = resolve
     return call
 
 

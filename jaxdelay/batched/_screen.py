@@ -83,7 +83,10 @@ def frozen_loops(system: System, F, alpha):
         For a delayed measurement (``Cyh``) with D_u ≠ 0: z then holds x(t − h), which these kernels (z = C x + D w)
         do not model; the LMI conditions and the exact verifier do.
     """
-    delayed_z = system.Cyh is not None and np.any(np.asarray(system.Du) != 0) and np.any(np.asarray(system.Cyh) != 0)
+    # a traced plant (a jitted caller's argument) has no values to check: its caller checked the concrete one
+    traced = isinstance(system.Du, jax.core.Tracer) or isinstance(system.Cyh, jax.core.Tracer)
+    delayed_z = system.Cyh is not None and not traced and np.any(np.asarray(system.Du) != 0) \
+        and np.any(np.asarray(system.Cyh) != 0)
     if delayed_z:
         raise InputError("a delayed measurement (Cyh) with Du ≠ 0 puts x(t−h) in z; the batched closed-loop kernels "
                          "(screens, bounds, simulation, plots) model z = C x + D w only: set Du = 0 here", field="Du")

@@ -344,29 +344,108 @@ def _all_terms(plant: System, g: _Grids, robust: bool, x, w, margin, gh=0.0):
     return vg(x, a2, h2, w2, margin, gh)
 
 
+# The compiled functions take the plant as its leaves and its tree (static) and the grids as a tuple: exported
+# functions (jaxdelay._aot) serialize plain tuples of arrays, not the System and _Grids types.
+
+
+def _j_values(pl, g, x, margin, gh, robust, tree):
+    return _values(tree.unflatten(pl), _Grids(*g), robust, x, margin, gh)
+
+
+def _j_sg_loops(pl, g, x, gh, tree):
+    return _sg_loops(tree.unflatten(pl), _Grids(*g), x, gh)
+
+
+def _j_fine(pl, g, x, tree):
+    return _fine(tree.unflatten(pl), _Grids(*g), x)
+
+
+def _j_active(pl, x, a, h, w, margin, gh, robust, tree):
+    return _active(tree.unflatten(pl), robust, x, a, h, w, margin, gh)
+
+
+def _j_terms(pl, g, x, w, margin, gh, robust, tree):
+    return _all_terms(tree.unflatten(pl), _Grids(*g), robust, x, w, margin, gh)
+
+
+def _j_abscissa(pl, g, x, tree):
+    return _abscissa(tree.unflatten(pl), _Grids(*g), x)
+
+
+_COMPILED: dict = {}
+
+
+def _compiled(name: str):
+    """The objective's jitted function ``name``, one per process, through the program's export cache
+    (:mod:`jaxdelay._aot`, off in the library). The plant and the grids are arguments, not constants closed
+    over: one trace per shape, so a second plant of the same sizes (or a second process, from the export
+    cache) compiles nothing; closed over, every plant was traced anew (3–4 s of Example 3's norm design)."""
+    f = _COMPILED.get(name)
+    if f is None:
+        import jax
+
+        from .._aot import cached
+
+        static = ("robust", "tree") if name in ("values", "terms", "grad") else ("tree",)
+        fn = jax.jit(jax.grad(_j_active, argnums=1) if name == "grad" else globals()["_j_" + name],
+                     static_argnames=static)
+        f = _COMPILED[name] = cached(fn, name=f"norm_design_{name}")
+    return f
+
+
 class _Objective:
-    """f(F̄) and its gradient (jit-compiled once per plant and delay grid), counting evaluations."""
+    """f(F̄) and its gradient (jit-compiled once per shape: the plant and the grids are arguments), counting
+    evaluations."""
 
     def __init__(self, plant: System, h_max: float, n_delays: int, n_check: int, margin: float = 0.0,
                  robust: bool = False):
         import jax
+        import jax.numpy as jnp
 
         g = _grids(plant, h_max, n_delays, n_check)
         self.robust = bool(robust)  # the small-gain objective: x = [F̄, log τ] (see _small_gain)
         self.margin = float(margin)  # the shift σ of the objective's loops (see _shifted); changed without a recompile
         self.gh = 0.0  # γ̂·h_max of the small-gain objective (_small_gain); 0: the constant-delay norms
-        self._values = jax.jit(partial(_values, plant, g, self.robust))
-        self._sg_loops = jax.jit(partial(_sg_loops, plant, g))
+        # the plant as a pytree argument: its name and description are static (part of the trace's key)
+        leaves, self._tree = jax.tree_util.tree_flatten(dataclasses.replace(plant, name="", description=""))
+        self._plant = tuple(jnp.asarray(v) for v in leaves)  # on the device once, not copied at every call
+        self._g, self._bound = tuple(g), {}  # the resolved compiled functions (see _call)
+        from ..batched import frozen_loops
+
+        frozen_loops(plant, np.zeros((plant.m, plant.p)), g.alpha[:1])  # its input check, on the concrete plant
         self._w_inf = 1e8 * (1.0 + float(np.abs(np.asarray(g.wgrid)).max()))  # "ω = ∞" where σ_max(D) is the peak
-        self._fine = jax.jit(partial(_fine, plant, g))
-        self._grad = jax.jit(jax.grad(partial(_active, plant, self.robust)))
-        self._terms = jax.jit(partial(_all_terms, plant, g, self.robust))
-        self._abscissa = jax.jit(partial(_abscissa, plant, g))
         self.alpha = np.asarray(g.alpha)
         self.delays, self.check = np.asarray(g.delays), np.asarray(g.check)
         self.shape, self.count = (plant.m, plant.p), 0
         self.size, self.n = plant.m * plant.p, plant.n
         self.h_max = float(h_max)
+
+    def _call(self, name: str, *args, **static):
+        """The compiled function ``name`` at these arguments, resolved on its first call (see :func:`_compiled`)."""
+        # Python floats as float64 arrays: the export cache keeps functions of arrays only
+        args = tuple(np.float64(a) if isinstance(a, float) else a for a in args)
+        f = self._bound.get(name)
+        if f is None:
+            f = self._bound[name] = _compiled(name).resolve(*args, **static)
+        return f(*args)
+
+    def _values(self, x, margin, gh):
+        return self._call("values", self._plant, self._g, x, margin, gh, robust=self.robust, tree=self._tree)
+
+    def _sg_loops(self, x, gh):
+        return self._call("sg_loops", self._plant, self._g, x, gh, tree=self._tree)
+
+    def _fine(self, x):
+        return self._call("fine", self._plant, self._g, x, tree=self._tree)
+
+    def _grad(self, x, a, h, w, margin, gh):
+        return self._call("grad", self._plant, x, a, h, w, margin, gh, robust=self.robust, tree=self._tree)
+
+    def _terms(self, x, w, margin, gh):
+        return self._call("terms", self._plant, self._g, x, w, margin, gh, robust=self.robust, tree=self._tree)
+
+    def _abscissa(self, x):
+        return self._call("abscissa", self._plant, self._g, x, tree=self._tree)
 
     def __call__(self, x):
         """(f, ∇f) at x (the gradient of the active vertex and delay); (inf, NaN) where unstable."""
