@@ -121,8 +121,27 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOp
     # the small-gain objective (time-varying delays) from the SOF's certified level: the constant-delay norms'
     # minimiser is a controller no any-rate certificate covers (Example 3, n_c = 4)
     level = sof.gamma if sof.certified and sof.gamma is not None and math.isfinite(sof.gamma) else None
-    return _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count,
-                             {"static_gains": statics, "small_gain": level})
+    if d is not None and d < 1:
+        # a rate bound d < 1: the certificate (Theorem 2) uses it, the small-gain test (any rate) cannot, and the
+        # constant-delay norms are the closer objective (Example 1: γ 0.100655 against 0.100817 for the SOF; from the
+        # small-gain objective's controller, constant-delay norm 44.2, no certificate)
+        level = None
+    kw = {"static_gains": statics, "small_gain": level}
+    nd = _norm_design(system, h_max, nc, opts, kw)
+    if nd.levels and not nd.small_gain_proved:
+        # the small-gain test proved nothing, not even the SOF's level (Example 2: 1.994 above 1.976; Example 1's
+        # matched high-gain loop, whose h_max·ẋ channel is huge): a conservative proxy then, and the constant-delay
+        # norms (the floor of any certificate) are the objective (Example 2, n_c = 2: γ 1.96020 against 1.96133)
+        r.notes.append(f"dynamics-started design: the small-gain objective ended at {nd.levels[0][1]:.4g}, above its "
+                       f"level {level:.4g} (it proved nothing); the constant-delay norms were minimised instead")
+        nd = _norm_design(system, h_max, nc, opts, dict(kw, small_gain=None))
+    return _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count, nd=nd)
+
+
+def _norm_design(system, h_max, nc, opts: DesignOptions, nd_kw):
+    from ._norm_design import norm_design
+
+    return norm_design(system, h_max, nc, seed=opts.seed, progress=opts.progress, **nd_kw)
 
 
 def _structured_dynamics_started(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions, count):
@@ -142,13 +161,14 @@ def _structured_dynamics_started(system, plant, r, h_max, d, nc, gamma, opts: De
                              {"static_gains": (), "starts": starts, "structure": opts.structure})
 
 
-def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions, cond, count, nd_kw):
-    """The norm design (keywords ``nd_kw``), its controller certified (continued in h_max where it does not
-    certify at h_max), the descent from that certificate; the better of it and ``r``."""
-    from ._norm_design import certify_controller, norm_design
+def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions, cond, count, nd_kw=None, nd=None):
+    """The norm design (keywords ``nd_kw``, or its result ``nd``), its controller certified (continued in h_max where
+    it does not certify at h_max), the descent from that certificate; the better of it and ``r``."""
+    from ._norm_design import certify_controller
 
     st = opts.structure
-    nd = norm_design(system, h_max, nc, seed=opts.seed, progress=opts.progress, **nd_kw)
+    if nd is None:
+        nd = _norm_design(system, h_max, nc, opts, nd_kw)
     r.extra["norm_design"] = {"norm_lower_bound": nd.norm, "origin": nd.origin, "stable": nd.stable,
                               "evaluations": nd.evaluations, "wall_time": nd.wall_time, "margin": nd.margin}
     r.extra["dynamics_started_gamma"] = None
@@ -166,7 +186,7 @@ def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions
             return r
         cert = r2.certificate
     else:
-        r2 = _design_sof(system, plant, True, h_max, d, gamma, opts, count, start_cert=cert, stall=DYN_STALL)
+        r2 = _design_sof(system, plant, True, h_max, d, gamma, opts, count, start_cert=cert, stall=DYN_STALL, tol=DYN_TOL)
     g2 = r2.gamma if r2.certified else cert.gamma
     r.extra["dynamics_started_gamma"] = g2
     if g2 >= (r.gamma if r.certified else math.inf):
@@ -182,6 +202,9 @@ def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions
 # (iterations 22 and 48) it ends at 0.1247 in the same 60 steps.
 DYN_STALL = 0.03
 DYN_ITER = 30  # the descent's budget (a default of 60 before the stall test; see _design_dof)
+# its convergence test's window (RTOL_WINDOW = 2e-4 elsewhere): that descent is the last, and still gains there
+# (Example 2, n_c = 2: 1.4e-5 a step when 2e-4 over 5 steps stopped it at 1.96020)
+DYN_TOL = 2e-5
 
 H_STEPS = 6  # steps of the continuation in h_max (see _continued_in_h) ...
 H_DESIGNS = 16  # ... and the most designs it runs (a step that does not certify is halved)
@@ -221,7 +244,8 @@ def _continued_in_h(system, controller, h_max, d, nc, cond, opts: DesignOptions,
             continue
         it = min(opts.budget(30), 30) if nxt >= h_max else min(opts.budget(30), STEP_ITER)
         sub = opts.with_(warm_start=c, explore=False, starts=1, dynamics=False, max_iter=it)
-        rj = _design_sof(system, augment(system, nc), True, nxt, d, None, sub, SolveCount(), warm_F=c.gain())
+        rj = _design_sof(system, augment(system, nc), True, nxt, d, None, sub, SolveCount(), warm_F=c.gain(),
+                         tol=DYN_TOL if nxt >= h_max else None)  # the last design, as the descent from a certificate
         count += rj.solves
         grew = c.gamma / max(warm.gamma, 1e-300)
         warm = rj.certificate if rj.certified and rj.gamma < c.gamma else c

@@ -66,6 +66,12 @@ SMALL_GAIN_ROUNDS = 4  # runs of the small-gain objective, each at the level the
 CHECK_EVERY = 25  # accepted BFGS points per stability check (a check on N_CHECK delays costs ~7 evaluations;
 # Example 2, n_c = 2, checks at every 10th point: ~35 % of its norm design, whose value stays above its level)
 SMALL_GAIN_PROOF = 1e-3  # a small-gain value this far (relative) below its level stands for the stability check
+# The small-gain objective's starts are probed (PROBE_ITER BFGS iterations each), and the full runs go on from the
+# PROBE_KEEP best probes: the four full runs of Example 3 (n_c = 4) were 55 % of its norm design's evaluations
+PROBE_ITER = 15
+PROBE_KEEP = 2
+# The later small-gain rounds run without BFGS restart (each new level is a fresh start of its own): Example 3, n_c = 4,
+# 1281 evaluations against 2051, γ certified after the descent
 
 
 @dataclasses.dataclass
@@ -90,13 +96,21 @@ class NormDesignResult:
     origin: str
     notes: list = dataclasses.field(default_factory=list)
     margin: float = 0.0
+    levels: list = dataclasses.field(default_factory=list)
+
+    @property
+    def small_gain_proved(self) -> bool:
+        """Whether the small-gain objective ended below its first level γ̂ (by SMALL_GAIN_PROOF, relative): only
+        then does its value bound the loop's gain for time-varying delays (:func:`_small_gain`); above it, the
+        test proved nothing, not even the level it started from (False for the constant-delay objective)."""
+        return bool(self.levels) and self.levels[0][1] < self.levels[0][0] * (1 - SMALL_GAIN_PROOF)
 
     def to_dict(self) -> dict:
         return {"kind": "norm_design", "grade": "lower bound (not certified)", "norm": self.norm, "nc": self.nc,
                 "h_max": self.h_max, "stable": self.stable, "delays": self.delays.tolist(),
                 "controller": self.controller.to_dict(), "starts": [list(s) for s in self.starts],
                 "evaluations": self.evaluations, "wall_time": self.wall_time, "origin": self.origin,
-                "notes": list(self.notes), "margin": self.margin}
+                "notes": list(self.notes), "margin": self.margin, "levels": [list(v) for v in self.levels]}
 
 
 class _Grids(NamedTuple):
@@ -873,7 +887,7 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
             f0, _ = obj(best[0])
             if not math.isfinite(f0):
                 break
-            nxt = _optimise(obj, [(best[2], best[0], f0)], rows, max_iter, restarts, progress)
+            nxt = _optimise(obj, [(best[2], best[0], f0)], rows, max_iter, 0, progress)  # no restart: see ROUND_RESTARTS
             if nxt is None:
                 break
             best = nxt
@@ -894,17 +908,27 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
                    ["a frozen loop on the fine delay grid is not stable: the norm is not a valid bound"])
     ctrl = Controller.from_Fbar(gain(x), system.m, system.p, kind)
     return NormDesignResult(ctrl, f, nc, float(h_max), stable, obj.delays, rows, obj.count, time.perf_counter() - t0,
-                            origin, notes, obj.margin)
+                            origin, notes, obj.margin, levels)
 
 
 def _optimise(obj: _Objective, scored, rows: list, max_iter: int, restarts: int, progress=None):
     """BFGS from each scored start (a row (origin, f₀, f) each, appended to ``rows``): the best
-    (x, f, origin) with finite f, or None."""
-    ends = []
+    (x, f, origin) with finite f, or None. The small-gain objective probes its starts first (PROBE_ITER
+    iterations each, no restart) and runs the full BFGS from the PROBE_KEEP best probes only."""
     what = "small-gain norm" if obj.robust else "constant-delay norm"
+    stable = getattr(obj, "stable_along", obj.stable)  # an objective without the small-gain skip
+    if obj.robust and len(scored) > PROBE_KEEP:
+        probes = []
+        for origin, F0, f0 in scored:
+            x, f = bfgs_max(obj, F0.ravel(), max_iter=PROBE_ITER, restarts=0, bundle=obj.bundle, stable=stable)
+            rows.append((origin + f" (probe, {PROBE_ITER} iterations)", f0, f))
+            if math.isfinite(f):
+                probes.append((origin, x, f0, f))
+        probes.sort(key=lambda p: p[3])
+        scored = [(o, x, f) for o, x, _, f in probes[:PROBE_KEEP]]
+    ends = []
     for k, (origin, F0, f0) in enumerate(scored):
-        x, f = bfgs_max(obj, F0.ravel(), max_iter=max_iter, restarts=restarts, bundle=obj.bundle,
-                        stable=getattr(obj, "stable_along", obj.stable))  # an objective without the small-gain skip
+        x, f = bfgs_max(obj, F0.ravel(), max_iter=max_iter, restarts=restarts, bundle=obj.bundle, stable=stable)
         rows.append((origin, f0, f))
         if progress is not None:
             progress({"iteration": obj.count, "phase": f"norm design, start {k + 1}/{len(scored)}: {what} "

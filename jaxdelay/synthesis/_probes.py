@@ -15,7 +15,7 @@ PROBE_ITER = 4         # iterations each start gets before the best one is conti
 
 
 def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, cond, opts: DesignOptions, count,
-                    stall=None):
+                    stall=None, tol=None):
     """Descend from each start for a few iterations (labelled restarts), then continue the best one until
     :func:`._default.converged` or the budget (``max_iter``), and polish: a fixed-gain analysis of the
     end point re-optimises P, Q, R, S for its gain; when that lowers γ the descent restarts from there.
@@ -23,10 +23,10 @@ def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, cond,
     Returns a dict: cert, history (γ of the chosen start, then every accepted step), iterations,
     solves (``count``, to which every SDP here is added), log, origin, notes, convergence (``stop``,
     ``window_change``, ``last_step``, ``text``). ``stall``: the descents' stall test (see
-    :class:`~jaxdelay.synthesis._options.DescentOptions`), None for none.
+    :class:`~jaxdelay.synthesis._options.DescentOptions`), None for none; ``tol``: its ``tol`` (None: the default).
     """
     budget = max(int(max_iter), 1)
-    steps = DescentOptions.of(opts, gamma_target=gamma, stall=stall)
+    steps = DescentOptions.of(opts, gamma_target=gamma, stall=stall, tol=tol)
     out = {"cert": None, "history": [], "iterations": 0, "solves": count, "log": [], "origin": None, "notes": []}
     if not starts:
         out["convergence"] = None
@@ -38,7 +38,7 @@ def _descend_starts(system, plant, dof, starts, h_max, d, gamma, max_iter, cond,
     cbest = min([x for x in (cert, best["c0"]) if x is not None], key=lambda x: x.gamma)
     out["cert"] = cbest
     out["history"] = hist + ([cbest.gamma] if cbest.gamma < hist[-1] else [])
-    out["convergence"] = _convergence(info, out["iterations"], budget, g_an, cbest.gamma)
+    out["convergence"] = _convergence(info, out["iterations"], budget, g_an, cbest.gamma, steps.tol)
     return out
 
 
@@ -105,7 +105,7 @@ def _continue_and_polish(system, plant, dof, best, n, h_max, d, cond, budget, st
 
 
 
-def _convergence(info, iterations, budget, g_analysis, g_final):
+def _convergence(info, iterations, budget, g_analysis, g_final, tol=None):
     """What stopped the design, in words and numbers (the ``convergence`` field of DesignResult)."""
     stop = info.get("stop", "budget")
     win, last = info.get("window_change", math.inf), info.get("last_step", math.inf)
@@ -115,7 +115,7 @@ def _convergence(info, iterations, budget, g_analysis, g_final):
                 f"{100 * info['stalled']:g} % (the last step: {pct(last)})")
     elif stop == "converged":
         text = (f"converged: γ fell by {pct(win)} over the last {WINDOW} iterations and by {pct(last)} in the last "
-                f"(stationarity measure; thresholds {100 * RTOL_WINDOW:g} % and {100 * RTOL_STEP:g} %)")
+                f"(stationarity measure; thresholds {100 * (RTOL_WINDOW if tol is None else tol):g} % and {100 * RTOL_STEP:g} %)")
     elif stop == "target":
         text = "stopped: the requested γ was reached"
     elif stop == "stalled":

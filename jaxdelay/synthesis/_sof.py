@@ -39,10 +39,11 @@ DEFAULT_MAX_ITER = 60  # budget of descent iterations in all (DOF: half for its 
 
 
 def _design_sof(system, plant, dof, h_max, d, gamma, opts: DesignOptions, count: SolveCount, *, warm_F=None,
-                start_cert=None, stall=None):
+                start_cert=None, stall=None, tol=None):
     """The default method on ``plant`` (the system itself, or its augmentation for DOF). Every SDP it
-    solves is added to ``count``, which the result reports (shared by the stages of one design). ``stall``:
-    the descent's stall test (:func:`._probes._descend_starts`), None for none."""
+    solves is added to ``count``, which the result reports (shared by the stages of one design). ``stall``,
+    ``tol``: the descent's stall test and convergence window (:func:`._probes._descend_starts`), None for the
+    defaults."""
     t0 = time.perf_counter()
     cond = condition_name(dof, d is not None)
     log, notes = [], []
@@ -63,7 +64,7 @@ def _design_sof(system, plant, dof, h_max, d, gamma, opts: DesignOptions, count:
     candidates.sort(key=lambda x: x[0].gamma)
     # 2. probe the best few starts, continue the best one until it converges, polish with a last analysis
     run = _descend_starts(system, plant, dof, candidates[: max(opts.starts, 1)], h_max, d, gamma,
-                          opts.budget(DEFAULT_MAX_ITER), cond, opts, count, stall=stall)
+                          opts.budget(DEFAULT_MAX_ITER), cond, opts, count, stall=stall, tol=tol)
     if run["origin"] is not None:
         start_info["chosen"] = run["origin"]
     return _sof_result(system, dof, h_max, d, gamma, cond, run, count, log + run["log"], notes + run["notes"],
