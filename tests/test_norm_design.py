@@ -201,3 +201,44 @@ def test_shipped_example3_dynamic_controller_certificate():
     pl, F = c.plant(s), c.gain()
     lb = max(float(hinf_norm(*closed_loop(pl.vertex(i), F), h)) for i in range(pl.n_vertices) for h in (0.0, 0.25, 0.5))
     assert 0.25 < lb <= c.gamma * (1 + 1e-6)
+
+
+def test_objective_compiled_once_per_shape_and_each_plant_its_own(monkeypatch):
+    # the jitted functions take the plant as an argument: a second plant of the same shape reuses the trace, and
+    # each objective still measures its own plant (reference: the delay-free small-gain loops built without jit)
+    from jaxdelay.synthesis import _norm_design as nd
+
+    def plant(a):
+        return make_system(A=[[0.0, 1.0], [-a, -1.0]], Ah=[[0.0, 0.0], [0.1, 0.0]], Bu=[[0.0], [1.0]],
+                           Bw=[[0.0], [1.0]], Cy=[[1.0, 0.0]], Cz=[[1.0, 0.0], [0.0, 0.0]], Du=[[0.0], [0.1]])
+
+    traced = []
+    sg_loops = nd._sg_loops
+    monkeypatch.setattr(nd, "_sg_loops", lambda *a: traced.append(1) or sg_loops(*a))  # counts the traces
+    x = np.array([-0.5, 0.0, 0.0])  # F̄ = −0.5, log τ = 0
+    vals = []
+    for a in (1.0, 3.0):
+        traced.clear()
+        obj = nd._Objective(plant(a), 0.2, 1, 5, 0.0, robust=True)
+        obj.gh = 0.4
+        g, _ = obj._norms(x)
+        first = len(traced)
+        cl = sg_loops(plant(a), nd._grids(plant(a), 0.2, 1, 5), x, 0.4)
+        ref = hinf_delay_free(*(np.asarray(M)[0] for M in cl))[0]
+        assert g[0, 0] == pytest.approx(ref, rel=1e-9)
+        vals.append(g[0, 0])
+    assert first == 0  # the second plant, of the first one's shape: no new trace
+    assert vals[0] != pytest.approx(vals[1], rel=1e-3)  # two plants, two values: no constant of the first kept
+
+
+def test_small_gain_proved_reads_the_first_level():
+    from jaxdelay.synthesis._norm_design import NormDesignResult
+
+    def result(levels):
+        return NormDesignResult(Controller.sof(np.zeros((1, 1))), 1.0, 0, 0.1, True, np.zeros(1), [], 0, 0.0, "x",
+                                levels=levels)
+
+    assert result([(2.0, 1.5), (1.5, 1.4)]).small_gain_proved
+    assert not result([(2.0, 2.1)]).small_gain_proved  # above its level: the test proved nothing
+    assert not result([(2.0, 1.9999)]).small_gain_proved  # within SMALL_GAIN_PROOF of it
+    assert not result([]).small_gain_proved  # the constant-delay objective
