@@ -127,15 +127,19 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOp
         # small-gain objective's controller, constant-delay norm 44.2, no certificate)
         level = None
     kw = {"static_gains": statics, "small_gain": level}
-    nd = _norm_design(system, h_max, nc, opts, kw)
+    nd, sg = _norm_design(system, h_max, nc, opts, kw), None
     if nd.levels and not nd.small_gain_proved:
-        # the small-gain test proved nothing, not even the SOF's level (Example 2: 1.994 above 1.976; Example 1's
+        # the small-gain test proved nothing, not even the SOF's level (Example 2: 1.982 above 1.976; Example 1's
         # matched high-gain loop, whose h_max·ẋ channel is huge): a conservative proxy then, and the constant-delay
         # norms (the floor of any certificate) are the objective (Example 2, n_c = 2: γ 1.96020 against 1.96133)
         r.notes.append(f"dynamics-started design: the small-gain objective ended at {nd.levels[0][1]:.4g}, above its "
                        f"level {level:.4g} (it proved nothing); the constant-delay norms were minimised instead")
-        nd = _norm_design(system, h_max, nc, opts, dict(kw, small_gain=None))
-    return _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count, nd=nd)
+        sg, nd = nd, _norm_design(system, h_max, nc, opts, dict(kw, small_gain=None))
+    out = _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count, nd=nd)
+    if sg is not None and out.extra.get("dynamics_started_gamma") is None:
+        # the constant-delay norms' controller did not certify: the small-gain one's may (own:1, n_c = 1: γ 1.9788, the SOF 2.0435)
+        out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=sg)
+    return out
 
 
 def _norm_design(system, h_max, nc, opts: DesignOptions, nd_kw):
