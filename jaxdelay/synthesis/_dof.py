@@ -137,7 +137,8 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOp
         sg, nd = nd, _norm_design(system, h_max, nc, opts, dict(kw, small_gain=None))
     out = _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count, nd=nd)
     if sg is not None and out.extra.get("dynamics_started_gamma") is None:
-        # the constant-delay norms' controller did not certify: the small-gain one's may (own:1, n_c = 1: γ 1.9788, the SOF 2.0435)
+        # the constant-delay norms' controller did not certify: the small-gain one's may
+        # (own:1, n_c = 1: γ 1.9788, the SOF 2.0435)
         out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=sg)
     return out
 
@@ -190,7 +191,8 @@ def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions
             return r
         cert = r2.certificate
     else:
-        r2 = _design_sof(system, plant, True, h_max, d, gamma, opts, count, start_cert=cert, stall=DYN_STALL, tol=DYN_TOL)
+        r2 = _design_sof(system, plant, True, h_max, d, gamma, opts, count, start_cert=cert, stall=DYN_STALL,
+                         tol=DYN_TOL)
     g2 = r2.gamma if r2.certified else cert.gamma
     r.extra["dynamics_started_gamma"] = g2
     if g2 >= (r.gamma if r.certified else math.inf):

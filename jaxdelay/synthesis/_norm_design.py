@@ -71,7 +71,7 @@ SMALL_GAIN_PROOF = 1e-3  # a small-gain value this far (relative) below its leve
 PROBE_ITER = 15
 PROBE_KEEP = 2
 # The later small-gain rounds run without BFGS restart (each new level is a fresh start of its own): Example 3, n_c = 4,
-# 1281 evaluations against 2051, γ certified after the descent
+# 1476 evaluations against 2051 (γ certified after the descent 0.165852 against 0.141054)
 
 
 @dataclasses.dataclass
@@ -887,7 +887,7 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
             f0, _ = obj(best[0])
             if not math.isfinite(f0):
                 break
-            nxt = _optimise(obj, [(best[2], best[0], f0)], rows, max_iter, 0, progress)  # no restart: see ROUND_RESTARTS
+            nxt = _optimise(obj, [(best[2], best[0], f0)], rows, max_iter, 0, progress)  # no restart (see PROBE_KEEP)
             if nxt is None:
                 break
             best = nxt

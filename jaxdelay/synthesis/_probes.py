@@ -115,7 +115,8 @@ def _convergence(info, iterations, budget, g_analysis, g_final, tol=None):
                 f"{100 * info['stalled']:g} % (the last step: {pct(last)})")
     elif stop == "converged":
         text = (f"converged: γ fell by {pct(win)} over the last {WINDOW} iterations and by {pct(last)} in the last "
-                f"(stationarity measure; thresholds {100 * (RTOL_WINDOW if tol is None else tol):g} % and {100 * RTOL_STEP:g} %)")
+                f"(stationarity measure; thresholds {100 * (RTOL_WINDOW if tol is None else tol):g} % and "
+                f"{100 * RTOL_STEP:g} %)")
     elif stop == "target":
         text = "stopped: the requested γ was reached"
     elif stop == "stalled":
