@@ -66,6 +66,12 @@ SMALL_GAIN_ROUNDS = 4  # runs of the small-gain objective, each at the level the
 CHECK_EVERY = 25  # accepted BFGS points per stability check (a check on N_CHECK delays costs ~7 evaluations;
 # Example 2, n_c = 2, checks at every 10th point: ~35 % of its norm design, whose value stays above its level)
 SMALL_GAIN_PROOF = 1e-3  # a small-gain value this far (relative) below its level stands for the stability check
+# The small-gain objective's starts are probed (PROBE_ITER BFGS iterations each), and the full runs go on from the
+# PROBE_KEEP best probes: the four full runs of Example 3 (n_c = 4) were 55 % of its norm design's evaluations
+PROBE_ITER = 15
+PROBE_KEEP = 2
+# The later small-gain rounds run without BFGS restart (each new level is a fresh start of its own): Example 3, n_c = 4,
+# 1476 evaluations against 2051 (γ certified after the descent 0.165852 against 0.141054)
 
 
 @dataclasses.dataclass
@@ -90,13 +96,21 @@ class NormDesignResult:
     origin: str
     notes: list = dataclasses.field(default_factory=list)
     margin: float = 0.0
+    levels: list = dataclasses.field(default_factory=list)
+
+    @property
+    def small_gain_proved(self) -> bool:
+        """Whether the small-gain objective ended below its first level γ̂ (by SMALL_GAIN_PROOF, relative): only
+        then does its value bound the loop's gain for time-varying delays (:func:`_small_gain`); above it, the
+        test proved nothing, not even the level it started from (False for the constant-delay objective)."""
+        return bool(self.levels) and self.levels[0][1] < self.levels[0][0] * (1 - SMALL_GAIN_PROOF)
 
     def to_dict(self) -> dict:
         return {"kind": "norm_design", "grade": "lower bound (not certified)", "norm": self.norm, "nc": self.nc,
                 "h_max": self.h_max, "stable": self.stable, "delays": self.delays.tolist(),
                 "controller": self.controller.to_dict(), "starts": [list(s) for s in self.starts],
                 "evaluations": self.evaluations, "wall_time": self.wall_time, "origin": self.origin,
-                "notes": list(self.notes), "margin": self.margin}
+                "notes": list(self.notes), "margin": self.margin, "levels": [list(v) for v in self.levels]}
 
 
 class _Grids(NamedTuple):
@@ -344,29 +358,108 @@ def _all_terms(plant: System, g: _Grids, robust: bool, x, w, margin, gh=0.0):
     return vg(x, a2, h2, w2, margin, gh)
 
 
+# The compiled functions take the plant as its leaves and its tree (static) and the grids as a tuple: exported
+# functions (jaxdelay._aot) serialize plain tuples of arrays, not the System and _Grids types.
+
+
+def _j_values(pl, g, x, margin, gh, robust, tree):
+    return _values(tree.unflatten(pl), _Grids(*g), robust, x, margin, gh)
+
+
+def _j_sg_loops(pl, g, x, gh, tree):
+    return _sg_loops(tree.unflatten(pl), _Grids(*g), x, gh)
+
+
+def _j_fine(pl, g, x, tree):
+    return _fine(tree.unflatten(pl), _Grids(*g), x)
+
+
+def _j_active(pl, x, a, h, w, margin, gh, robust, tree):
+    return _active(tree.unflatten(pl), robust, x, a, h, w, margin, gh)
+
+
+def _j_terms(pl, g, x, w, margin, gh, robust, tree):
+    return _all_terms(tree.unflatten(pl), _Grids(*g), robust, x, w, margin, gh)
+
+
+def _j_abscissa(pl, g, x, tree):
+    return _abscissa(tree.unflatten(pl), _Grids(*g), x)
+
+
+_COMPILED: dict = {}
+
+
+def _compiled(name: str):
+    """The objective's jitted function ``name``, one per process, through the program's export cache
+    (:mod:`jaxdelay._aot`, off in the library). The plant and the grids are arguments, not constants closed
+    over: one trace per shape, so a second plant of the same sizes (or a second process, from the export
+    cache) compiles nothing; closed over, every plant was traced anew (3–4 s of Example 3's norm design)."""
+    f = _COMPILED.get(name)
+    if f is None:
+        import jax
+
+        from .._aot import cached
+
+        static = ("robust", "tree") if name in ("values", "terms", "grad") else ("tree",)
+        fn = jax.jit(jax.grad(_j_active, argnums=1) if name == "grad" else globals()["_j_" + name],
+                     static_argnames=static)
+        f = _COMPILED[name] = cached(fn, name=f"norm_design_{name}")
+    return f
+
+
 class _Objective:
-    """f(F̄) and its gradient (jit-compiled once per plant and delay grid), counting evaluations."""
+    """f(F̄) and its gradient (jit-compiled once per shape: the plant and the grids are arguments), counting
+    evaluations."""
 
     def __init__(self, plant: System, h_max: float, n_delays: int, n_check: int, margin: float = 0.0,
                  robust: bool = False):
         import jax
+        import jax.numpy as jnp
 
         g = _grids(plant, h_max, n_delays, n_check)
         self.robust = bool(robust)  # the small-gain objective: x = [F̄, log τ] (see _small_gain)
         self.margin = float(margin)  # the shift σ of the objective's loops (see _shifted); changed without a recompile
         self.gh = 0.0  # γ̂·h_max of the small-gain objective (_small_gain); 0: the constant-delay norms
-        self._values = jax.jit(partial(_values, plant, g, self.robust))
-        self._sg_loops = jax.jit(partial(_sg_loops, plant, g))
+        # the plant as a pytree argument: its name and description are static (part of the trace's key)
+        leaves, self._tree = jax.tree_util.tree_flatten(dataclasses.replace(plant, name="", description=""))
+        self._plant = tuple(jnp.asarray(v) for v in leaves)  # on the device once, not copied at every call
+        self._g, self._bound = tuple(g), {}  # the resolved compiled functions (see _call)
+        from ..batched import frozen_loops
+
+        frozen_loops(plant, np.zeros((plant.m, plant.p)), g.alpha[:1])  # its input check, on the concrete plant
         self._w_inf = 1e8 * (1.0 + float(np.abs(np.asarray(g.wgrid)).max()))  # "ω = ∞" where σ_max(D) is the peak
-        self._fine = jax.jit(partial(_fine, plant, g))
-        self._grad = jax.jit(jax.grad(partial(_active, plant, self.robust)))
-        self._terms = jax.jit(partial(_all_terms, plant, g, self.robust))
-        self._abscissa = jax.jit(partial(_abscissa, plant, g))
         self.alpha = np.asarray(g.alpha)
         self.delays, self.check = np.asarray(g.delays), np.asarray(g.check)
         self.shape, self.count = (plant.m, plant.p), 0
         self.size, self.n = plant.m * plant.p, plant.n
         self.h_max = float(h_max)
+
+    def _call(self, name: str, *args, **static):
+        """The compiled function ``name`` at these arguments, resolved on its first call (see :func:`_compiled`)."""
+        # Python floats as float64 arrays: the export cache keeps functions of arrays only
+        args = tuple(np.float64(a) if isinstance(a, float) else a for a in args)
+        f = self._bound.get(name)
+        if f is None:
+            f = self._bound[name] = _compiled(name).resolve(*args, **static)
+        return f(*args)
+
+    def _values(self, x, margin, gh):
+        return self._call("values", self._plant, self._g, x, margin, gh, robust=self.robust, tree=self._tree)
+
+    def _sg_loops(self, x, gh):
+        return self._call("sg_loops", self._plant, self._g, x, gh, tree=self._tree)
+
+    def _fine(self, x):
+        return self._call("fine", self._plant, self._g, x, tree=self._tree)
+
+    def _grad(self, x, a, h, w, margin, gh):
+        return self._call("grad", self._plant, x, a, h, w, margin, gh, robust=self.robust, tree=self._tree)
+
+    def _terms(self, x, w, margin, gh):
+        return self._call("terms", self._plant, self._g, x, w, margin, gh, robust=self.robust, tree=self._tree)
+
+    def _abscissa(self, x):
+        return self._call("abscissa", self._plant, self._g, x, tree=self._tree)
 
     def __call__(self, x):
         """(f, ∇f) at x (the gradient of the active vertex and delay); (inf, NaN) where unstable."""
@@ -794,7 +887,7 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
             f0, _ = obj(best[0])
             if not math.isfinite(f0):
                 break
-            nxt = _optimise(obj, [(best[2], best[0], f0)], rows, max_iter, restarts, progress)
+            nxt = _optimise(obj, [(best[2], best[0], f0)], rows, max_iter, 0, progress)  # no restart (see PROBE_KEEP)
             if nxt is None:
                 break
             best = nxt
@@ -815,17 +908,27 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
                    ["a frozen loop on the fine delay grid is not stable: the norm is not a valid bound"])
     ctrl = Controller.from_Fbar(gain(x), system.m, system.p, kind)
     return NormDesignResult(ctrl, f, nc, float(h_max), stable, obj.delays, rows, obj.count, time.perf_counter() - t0,
-                            origin, notes, obj.margin)
+                            origin, notes, obj.margin, levels)
 
 
 def _optimise(obj: _Objective, scored, rows: list, max_iter: int, restarts: int, progress=None):
     """BFGS from each scored start (a row (origin, f₀, f) each, appended to ``rows``): the best
-    (x, f, origin) with finite f, or None."""
-    ends = []
+    (x, f, origin) with finite f, or None. The small-gain objective probes its starts first (PROBE_ITER
+    iterations each, no restart) and runs the full BFGS from the PROBE_KEEP best probes only."""
     what = "small-gain norm" if obj.robust else "constant-delay norm"
+    stable = getattr(obj, "stable_along", obj.stable)  # an objective without the small-gain skip
+    if obj.robust and len(scored) > PROBE_KEEP:
+        probes = []
+        for origin, F0, f0 in scored:
+            x, f = bfgs_max(obj, F0.ravel(), max_iter=PROBE_ITER, restarts=0, bundle=obj.bundle, stable=stable)
+            rows.append((origin + f" (probe, {PROBE_ITER} iterations)", f0, f))
+            if math.isfinite(f):
+                probes.append((origin, x, f0, f))
+        probes.sort(key=lambda p: p[3])
+        scored = [(o, x, f) for o, x, _, f in probes[:PROBE_KEEP]]
+    ends = []
     for k, (origin, F0, f0) in enumerate(scored):
-        x, f = bfgs_max(obj, F0.ravel(), max_iter=max_iter, restarts=restarts, bundle=obj.bundle,
-                        stable=getattr(obj, "stable_along", obj.stable))  # an objective without the small-gain skip
+        x, f = bfgs_max(obj, F0.ravel(), max_iter=max_iter, restarts=restarts, bundle=obj.bundle, stable=stable)
         rows.append((origin, f0, f))
         if progress is not None:
             progress({"iteration": obj.count, "phase": f"norm design, start {k + 1}/{len(scored)}: {what} "
