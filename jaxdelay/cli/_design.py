@@ -48,7 +48,8 @@ def _progress(enabled: bool):
                    "certified; exit 0 when every frozen loop is stable).")
 @click.option("--dynamics/--no-dynamics", default=None,
               help="DOF: the dynamics-started design (a controller of order nc minimising the small-gain norm of "
-                   "the time-varying delay, certified, then the descent) runs beside the SOF-started design by default and the better certified result is kept, both γ "
+                   "the time-varying delay, or the constant-delay norms where that test proves nothing or a rate "
+                   "bound d < 1 is given; certified, then the descent) runs beside the SOF-started design by default and the better certified result is kept, both γ "
                    "reported; --dynamics is that default by name, --no-dynamics the SOF-started design only. With --structure "
                    "(PI, PID, masked, decentralized with states) it runs in θ of F̄(θ) when asked for (--dynamics).")
 @click.option("--warm-start", "warm_start", default=None, metavar="CERT",
