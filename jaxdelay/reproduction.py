@@ -50,6 +50,7 @@ class ReproduceRow:
         out = dict(zip(KEYS, (p.example, p.controller, p.condition, p.gamma, p.h_max, p.iterations, self.gamma, self.h_max,
                               r.iterations, self.certified, self.lower_bound)))
         out["time"] = self.time
+        out["sdp_solves"] = r.sdp_solves
         if r.certified:
             out["collapsed_to_sof"] = r.collapsed_to_sof
         else:

@@ -40,8 +40,11 @@ def _progress(e):
 @click.option("--bench-quick", is_flag=True, help="With --bench: the sections' small --quick sizes.")
 @click.option("--bench-sizes", "bench_sizes", default=None, metavar="N,N,...",
               help="With --bench: the grid sizes of the sections that take sizes (as jaxdelay bench --sizes).")
+@click.option("--bench-from", "bench_from", default=None, metavar="FILE",
+              help="With --markdown and no --bench: keep the benchmark sections of FILE (an earlier docs/results.md) "
+                   "instead of running them; the header says where they come from.")
 def command(as_json, example, controller, no_max_h, condition, quiet, out, markdown, bench_sections, bench_quick,
-            bench_sizes):
+            bench_sizes, bench_from=None):
     """Reproduce Parlakci (2023) Tables 1–3: for each example and SOF/DOF, our certified γ at the
     paper's h_max, our largest certified h_max at the paper's γ, our iterations and time, and the
     lower bound on γ from the constant-delay H∞ norm of our loop. Every γ and h_max shown was
@@ -57,6 +60,13 @@ def command(as_json, example, controller, no_max_h, condition, quiet, out, markd
 
     if bench_sections and not markdown:
         raise InputError("--bench adds tables to the --markdown document; give --markdown too", field="--bench")
+    kept = None
+    if bench_from is not None:
+        if bench_sections or not markdown:
+            raise InputError("--bench-from keeps the benchmarks of a --markdown document instead of running them: give "
+                             "--markdown and no --bench", field="--bench-from")
+        from . import _results
+        kept = _results.kept_bench(bench_from)   # read before the designs: a bad file fails at once
     if bench_sizes is not None:
         from ._bench import _sizes
         try:
@@ -94,7 +104,7 @@ def command(as_json, example, controller, no_max_h, condition, quiet, out, markd
     if as_json:
         emit_json({"rows": [o.to_dict() for o in res]})
     elif markdown:
-        click.echo(_markdown(res, bench_sections, bench_quick, quiet, bench_sizes))
+        click.echo(_markdown(res, bench_sections, bench_quick, quiet, bench_sizes, kept))
     else:
         click.echo(_reproduce.format_table(res))
     return 0 if all(o.certified for o in res) else 1
@@ -126,12 +136,17 @@ def _save_row(folder, o, condition) -> None:
             save_certificate(r.certificate, folder / f"{stem}_{tag}.json")
 
 
-def _markdown(res, bench_sections, bench_quick, quiet, bench_sizes=None) -> str:
-    """The --markdown document: header, the paper's rows beside ours, then each --bench section."""
+def _markdown(res, bench_sections, bench_quick, quiet, bench_sizes=None, kept=None) -> str:
+    """The --markdown document: header, the paper's rows beside ours, then each --bench section (or the
+    sections ``kept`` from an earlier file: (text, the note saying so))."""
     from . import _results, command_line
 
-    parts = [_results.header(command_line(), "Results: the paper's examples and the benchmarks"),
-             "## The paper's Tables 1–3", "", _results.reproduce_markdown(res)]
+    parts = [_results.header(command_line(), "Results: the paper's examples and the benchmarks")]
+    if kept is not None:
+        parts += [kept[1], ""]
+    parts += ["## The paper's Tables 1–3", "", _results.reproduce_markdown(res)]
+    if kept is not None:
+        parts += ["", kept[0]]
     if bench_sections:
         from ._common import load_benchmarks
 
@@ -139,5 +154,5 @@ def _markdown(res, bench_sections, bench_quick, quiet, bench_sizes=None) -> str:
 
         progress = None if quiet else (lambda msg: click.echo(msg, err=True))
         rows = bench.run_sections(list(bench_sections), bench_sizes, bench_quick, progress)
-        parts += ["", "## Benchmarks (`jaxdelay bench` sections)", "", _results.bench_sections_markdown(rows)]
+        parts += ["", _results.BENCH_HEADING, "", _results.bench_sections_markdown(rows)]
     return "\n".join(parts) + "\n"
