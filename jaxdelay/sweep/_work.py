@@ -107,10 +107,11 @@ def _neighbour_start(system, warm_start, h_max, d, condition, d_min=None):
 
 def _design_here(system, controller, h_max, d, warm_start, kw: dict, start):
     """The column's design: from the neighbour's certified controller ``start`` only when there is one
-    (default method), else, or when that does not certify, the full design."""
+    (default method) and it is not a static gain in a DOF column, else, or when that does not certify, the
+    full design."""
     from ..synthesis import design
 
-    if start is not None and kw.get("method", "default") == "default":
+    if start is not None and kw.get("method", "default") == "default" and not _static_in_dof(system, controller, start):
         # descend from the neighbour's certified controller only: the random start search is
         # what a warm start along h_max makes redundant, and it dominates the design time. Its
         # certificate at this h_max (``start``) is the warm start, so the design does not solve
@@ -120,6 +121,16 @@ def _design_here(system, controller, h_max, d, warm_start, kw: dict, start):
             return r
     return design(system, float(h_max), d, controller=controller, warm_start=start if start is not None else warm_start,
                   **kw)
+
+
+def _static_in_dof(system, controller, start) -> bool:
+    """Whether a DOF column's neighbour controller is a static gain (B_c = C_c = 0, the SOF embedded): its
+    descent alone never leaves it, so the column runs the full design, with the dynamics-started design that
+    ``jaxdelay design`` runs (issue 29: a chain whose head collapsed mapped the static gain along h_max)."""
+    if controller != "dof" or not getattr(start, "is_dof", False):
+        return False
+    from .._system import is_collapsed_to_sof
+    return is_collapsed_to_sof(start.gain(), system.m, system.p, rtol=1e-7)
 
 
 def _design_row(system, r, start, warm_start, gammas, solves_extra: int, t0) -> dict:
