@@ -79,7 +79,7 @@ def _row(name, system, h_max, d, nc, max_iter):
             "norm_floor": floor, "wall_s": wall, "sdps": r.sdp_solves}
 
 
-def _fmt(x, digits=5):
+def _fmt(x, digits=6):
     if x is None:
         return "none"
     if isinstance(x, bool):
@@ -90,24 +90,34 @@ def _fmt(x, digits=5):
 def summary(rows) -> str:
     """The closing line: designs, on how many DOF is strictly better than SOF, on how many worse."""
     n_better = sum(r["strictly_better"] for r in rows)
+    n_dyn = sum(r["strictly_better"] and not r["collapsed"] for r in rows)
     n_worse = sum(not r["never_worse"] for r in rows)
     plants = sorted({r["plant"] for r in rows})
     better_plants = sorted({r["plant"] for r in rows if r["strictly_better"]})
+    dyn_plants = sorted({r["plant"] for r in rows if r["strictly_better"] and not r["collapsed"]})
     return (f"{len(rows)} designs on {len(plants)} plants: DOF strictly better than SOF in {n_better} designs "
-            f"(on {len(better_plants)} of {len(plants)} plants), worse in {n_worse}")
+            f"(on {len(better_plants)} of {len(plants)} plants), {n_dyn} of them with a dynamic controller (on "
+            f"{len(dyn_plants)} plants; the others a better static gain, B_c = C_c = 0); worse in {n_worse}")
+
+
+def _gain(r) -> str:
+    """1 − DOF/SOF (above 0: DOF better), ``DOF only`` where the SOF certified nothing."""
+    if r["dof_gamma"] is None or r["sof_gamma"] is None:
+        return "DOF only" if r["dof_gamma"] is not None else "none"
+    return f"{1 - r['dof_gamma'] / r['sof_gamma']:.2e}"
 
 
 def markdown(rows) -> str:
     """The rows as a Markdown table (every γ certified or ``none``; the floor a lower bound)."""
     head = ("plant", "n", "vertices", "p", "h_max", "d", "n_c", "SOF γ", "DOF γ", "SOF-started γ",
-            "dynamics-started γ", "DOF < SOF", "collapsed", "floor of the DOF loop", "DOF γ / floor", "s", "SDPs")
+            "dynamics-started γ", "1 − DOF/SOF", "collapsed", "floor of the DOF loop", "DOF γ / floor", "s", "SDPs")
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         ratio = (r["dof_gamma"] / r["norm_floor"] if r["dof_gamma"] is not None and math.isfinite(r["norm_floor"])
                  and r["norm_floor"] > 0 else None)
         cells = (r["plant"], r["n"], r["vertices"], r["p"], _fmt(r["h_max"]), _fmt(r["d"]), r["nc"],
                  _fmt(r["sof_gamma"]), _fmt(r["dof_gamma"]), _fmt(r["sof_started_gamma"]),
-                 _fmt(r["dynamics_started_gamma"]), _fmt(r["strictly_better"]), _fmt(r["collapsed"]),
+                 _fmt(r["dynamics_started_gamma"]), _gain(r), _fmt(r["collapsed"]),
                  _fmt(r["norm_floor"]), _fmt(ratio, 4), f"{r['wall_s']:.0f}", r["sdps"])
         out.append("| " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(out) + "\n\n" + summary(rows) + "\n"
