@@ -18,7 +18,7 @@ file) at ``--hmax``/``--d``. ``--pairs gen:5:1 gen:6:3`` runs chosen (plant, n_c
 Run from the repository root (a minute to several per plant and order; ``--quick``: descent budget 20)::
 
     python benchmarks/dof_vs_sof.py --plants gen:1 gen:3 --nc 1 2 --out dof_vs_sof.json
-    python benchmarks/dof_vs_sof.py --markdown dof_vs_sof.json     # the table of a finished run
+    python benchmarks/dof_vs_sof.py --markdown dof_vs_sof.json     # the table of finished runs
 """
 from __future__ import annotations
 
@@ -132,10 +132,11 @@ def main(argv=None):
     ap.add_argument("--d", type=float, default=None, help="d of a plant not in the generated or own set")
     ap.add_argument("--quick", action="store_true", help="descent budget 20 iterations instead of 60")
     ap.add_argument("--out", default=None, help="write the rows as JSON here (after each design)")
-    ap.add_argument("--markdown", default=None, metavar="JSON", help="print the table of a finished run and stop")
+    ap.add_argument("--markdown", nargs="+", default=None, metavar="JSON",
+                    help="print the table of finished runs (their rows in order) and stop")
     a = ap.parse_args(argv)
     if a.markdown:
-        print(markdown(json.loads(Path(a.markdown).read_text())), end="")
+        print(markdown([r for f in a.markdown for r in json.loads(Path(f).read_text())]), end="")
         return 0
 
     import jax
