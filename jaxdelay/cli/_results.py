@@ -108,7 +108,7 @@ def reproduce_markdown(rows) -> str:
         out.append("| " + " | ".join(cells) + " |")
     out += ["", "Every γ and h in the *our* columns was accepted by the exact verifier; – means not certified or "
             "not run. *Lower bound*: the largest constant-delay H∞ norm of our closed loop over the vertices and the "
-            "delays in [0, h] — no certificate for that controller can be below it. *SDPs*: the solver calls of the "
+            "delays in [0, h] — no certificate for that controller can be below it. *SDPs*: the SDPs solved by the "
             "row's design (both designs of a DOF row). *Paper* columns: "
             f"{PAPER}, Tables 1–3."]
     examples = sorted({r["example"] for r in rows})
