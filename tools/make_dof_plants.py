@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from make_own_plants import certify, margins, to_toml  # noqa: E402
+from make_own_plants import cases_toml, certify, h_stab, to_toml  # noqa: E402
 
 SEED = 2929
 SHAPES = [(2, 1, 1, None), (3, 2, 1, 0.3), (4, 3, 2, None), (5, 1, 2, None), (6, 2, 2, None),
@@ -83,7 +83,7 @@ def main():
                     f"combinations measured")
             text = to_toml(name, desc, common, verts)
             system = from_dict(tomllib.loads(text), source=name)
-            hs = float(min(np.nan_to_num(margins(system, gains), nan=0.0).max(), H_CAP))
+            hs = h_stab(system, gains, H_CAP)
             print(f"  gen:{k} draw {attempt}: h_stab ≈ {hs:.3g}", file=sys.stderr, flush=True)
             if hs < 0.05:
                 continue
@@ -98,13 +98,8 @@ def main():
             break
         else:
             print(f"no plant found for shape {(n, nv, p, d)}; skipped", file=sys.stderr)
-    rows = ["# h_max / d of each DOF-vs-SOF plant (written by tools/make_dof_plants.py)"]
-    for k, h, d, hs in cases:
-        rows += ["", f"[gen{k}]", f"h_max = {h}",
-                 f"h_stab = {hs:.4g}  # largest delay margin of the generator's gain set (min over frozen loops; cap {H_CAP:g})"]
-        if d is not None:
-            rows.append(f"d = {d}")
-    (OUT / "cases.toml").write_text("\n".join(rows) + "\n")
+    (OUT / "cases.toml").write_text(cases_toml("# h_max / d of each DOF-vs-SOF plant (written by tools/make_dof_plants.py)",
+                                               "gen", cases, H_CAP))
 
 
 if __name__ == "__main__":

@@ -63,8 +63,20 @@ def margins(system, gains):
     return np.asarray(r.margin).min(axis=-1)
 
 
-def h_stab(system, gains):
-    return float(min(np.nan_to_num(margins(system, gains), nan=0.0).max(), H_CAP))
+def h_stab(system, gains, cap=H_CAP):
+    """The largest delay margin of the gain set (each the smallest over the frozen loops), capped at ``cap``."""
+    return float(min(np.nan_to_num(margins(system, gains), nan=0.0).max(), cap))
+
+
+def cases_toml(header, prefix, cases, cap):
+    """The ``cases.toml`` text: one table ``[{prefix}{k}]`` with h_max, h_stab (and d) per case (k, h, d, hs, ...)."""
+    rows = [header]
+    for k, h, d, hs, *_ in cases:
+        rows += ["", f"[{prefix}{k}]", f"h_max = {h}",
+                 f"h_stab = {hs:.4g}  # largest delay margin of the generator's gain set (min over frozen loops; cap {cap:g})"]
+        if d is not None:
+            rows.append(f"d = {d}")
+    return "\n".join(rows) + "\n"
 
 
 def gain_set(p, rng):
@@ -121,13 +133,8 @@ def main():
             break
         else:
             print(f"no plant found for shape {(n, nv, d)}; skipped", file=sys.stderr)
-    rows = ["# h_max / d of each own plant's benchmark design (written by tools/make_own_plants.py)"]
-    for k, h, d, hs, F in cases:
-        rows += ["", f"[own{k}]", f"h_max = {h}",
-                 f"h_stab = {hs:.4g}  # largest delay margin of the generator's gain set (min over frozen loops; cap {H_CAP:g})"]
-        if d is not None:
-            rows.append(f"d = {d}")
-    (OUT / "cases.toml").write_text("\n".join(rows) + "\n")
+    (OUT / "cases.toml").write_text(cases_toml("# h_max / d of each own plant's benchmark design (written by "
+                                               "tools/make_own_plants.py)", "own", cases, H_CAP))
 
 
 if __name__ == "__main__":
