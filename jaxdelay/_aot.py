@@ -131,12 +131,16 @@ def cached(jitted, name: str | None = None):
         if f is None:
             return functools.partial(jitted, **static)
 
+        live = [f]   # as in call: after one failure the exported function is not tried again
+
         def bound(*a):
-            try:
-                return f(*a)
-            except Exception:  # noqa: BLE001 - as in call: never worse than plain jit
-                stats["fallbacks"] += 1
-                return jitted(*a, **static)
+            if live[0] is not None:
+                try:
+                    return live[0](*a)
+                except Exception:  # noqa: BLE001 - as in call: never worse than plain jit
+                    stats["fallbacks"] += 1
+                    live[0] = None
+            return jitted(*a, **static)
         return bound
 
     call.jitted = jitted
