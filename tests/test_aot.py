@@ -188,10 +188,12 @@ def test_key_changes_with_shapes_statics_and_dtypes():
 def test_the_library_leaves_the_cache_off_and_the_cli_opt_outs(tmp_path):
     """Importing jaxdelay turns nothing on; the CLI's enable_compile_cache puts the export cache
     beside the compilation cache, and JAXDELAY_EXPORT_CACHE=0 or a switched-off compilation cache
-    keep it off."""
+    keep it off; it keeps every compilation (minimum compile time 0), in a folder set with
+    JAX_COMPILATION_CACHE_DIR too unless the user set that minimum."""
     code = ("import jax, jaxdelay; from jaxdelay import _aot; import jaxdelay.batched; r = [_aot.cache_dir()];"
             "from jaxdelay.cli._common import enable_compile_cache as e; e(); r.append(_aot.cache_dir());"
-            "print(repr(r), jax.config.jax_compilation_cache_dir, sep='|')")
+            "print(repr(r), jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs,"
+            " sep='|')")
     env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_", "JAXDELAY_EXPORT"))}
     env["HOME"] = str(tmp_path)
 
@@ -206,7 +208,12 @@ def test_the_library_leaves_the_cache_off_and_the_cli_opt_outs(tmp_path):
     assert os.path.dirname(r[1]) == f"{tmp_path}/.cache/jaxdelay/xla"   # …/xla/<machine>
     assert run(JAXDELAY_EXPORT_CACHE="0")[0] == "[None, None]"
     assert run(JAX_ENABLE_COMPILATION_CACHE="false")[0] == "[None, None]"
-    assert run(JAX_COMPILATION_CACHE_DIR=str(tmp_path / "mine"))[0] == f"[None, '{tmp_path}/mine-jaxdelay-export']"
+    assert r[2] == "0.0"
+    mine = run(JAX_COMPILATION_CACHE_DIR=str(tmp_path / "mine"))
+    assert mine[0] == f"[None, '{tmp_path}/mine-jaxdelay-export']"
+    assert mine[1:] == [str(tmp_path / "mine"), "0.0"]          # the user's folder, every compilation kept
+    # a minimum the user set stays theirs
+    assert run(JAX_COMPILATION_CACHE_DIR=str(tmp_path / "mine"), JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="2")[2] == "2.0"
 
 
 def test_entries_of_another_package_source_are_evicted(cache, monkeypatch):

@@ -19,7 +19,8 @@ def enable_compile_cache() -> None:
 
     Compiling the batched screens costs ~30 s per plant shape. Every compilation is cached (minimum
     compile time 0: with JAX's default of 1 s, most of a design's small compilations were redone in
-    each run), as whole files with a checksum, one folder per machine kind (:mod:`jaxdelay._xla_cache`:
+    each run; also in a folder the user set with ``JAX_COMPILATION_CACHE_DIR``, unless
+    ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` is set too), as whole files with a checksum, one folder per machine kind (:mod:`jaxdelay._xla_cache`:
     sweeps share the cache with their worker processes, and interrupted processes must not leave a
     damaged entry behind), and so is the traced and lowered form of the batched functions
     (:func:`enable_export_cache`). ``JAXDELAY_XLA_CACHE=DIR`` puts the compilation cache elsewhere
@@ -37,6 +38,10 @@ def enable_compile_cache() -> None:
                 return
             base = env or os.path.join(os.path.expanduser("~"), ".cache", "jaxdelay", "xla")
             _xla_cache.install(_xla_cache.machine_dir(base), 0.0)
+        elif "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in os.environ:
+            # the user's own folder (JAX_COMPILATION_CACHE_DIR): theirs to choose, but with JAX's default of 1 s
+            # most of a design's small programs were compiled again in every run
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     except Exception:  # noqa: BLE001 - a cache is an optimisation only
         pass
     enable_export_cache()
