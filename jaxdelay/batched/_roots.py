@@ -30,6 +30,11 @@ NEWTON_UNROLL_MAX = 3   # above this n the Newton solves go to LAPACK (1.5× fas
 SIMPLE_TOL = 1e-8       # relative size of u^H M'(s) v (and σ_{n−1}) below which a root counts as multiple
 GROUP_MIN_N = 6         # from this n the first pass groups systems by their own N (the eig dominates)
 PLAUSIBLE = 1.02        # slack on |s| ≤ ‖A‖ + ‖A_h‖ e^{−Re(s) h} for collocation eigenvalues
+CERT_MIN_N = 6          # from this n the default N of the abscissa is certified by a count (eig dominates)
+CERT_NODES = 3          # collocation intervals of the certified path's starts
+CERT_ROOTS = 8          # roots the certified path polishes (and divides out of the count), at least
+CERT_SAMPLES = 6        # points of the argument-principle count on [0, W] per state (at least 48)
+CERT_STEP = np.pi / 4   # largest phase step of det M between neighbouring points the count accepts
 
 
 def _cheb(N: int) -> np.ndarray:
@@ -271,6 +276,115 @@ def _roots_checked(A, Ah, h, num: int, N: int, newton: int, depth: int = 1):
     return s, ok, (h0 <= 0) | ((R <= resolved_scale(N, newton)) & ~unsettled), R
 
 
+def _slogdet_sign(M):
+    """det M / |det M| of a stack (..., n, n) (0 where det M = 0), through routed LAPACK LU."""
+    return lapack.call(lambda X: jnp.linalg.slogdet(X)[0][..., None, None], M)[..., 0, 0]
+
+
+def _count_right(A, Ah, h, beta, F, use, samples: int):
+    """Number of roots with Re s > β of det M(s) / Π (s − r), r ∈ F where ``use`` (h > 0, one
+    system), by the argument principle, and whether the count is conclusive.
+
+    F must be closed under conjugation (where used), off the line Re s = β and inside
+    |s| < |β + jW|. Every root with Re s ≥ β has |s| ≤ R' = ‖A‖ + ‖A_h‖ e^{−βh}. The contour is the
+    segment Re s = β, |Im s| ≤ W = 2R', and the arc |s| = |β + jW| right of it, where
+    X = (A + A_h e^{−sh})/s has ‖X‖ ≤ 1/2, so det M = sⁿ det(I − X) and
+    log det(I − X) = Σ Log(1 − λᵢ(X)) is analytic there (no root, no branch cut), as is each
+    Log(1 − r/s). The phase on the arc therefore follows from one n×n eigenproblem at s = β + jW;
+    on the segment it is unwrapped from ``samples`` determinants on ω ∈ [0, W] (the lower half
+    mirrors the upper: real data). With φ = arg(β + jW) and m the number of points of F used,
+
+        Z = ((n − m) φ + Im[log det(I − X) − Σ Log(1 − r/s)]_{s = β + jW} − Δ_{0→W} arg g(β + jω)) / π.
+
+    Dividing out the polished roots takes the fast phase turns near them off the segment, so the
+    segment can pass close to them. Conclusive where every determinant is finite and nonzero, every
+    phase step between neighbouring points is ≤ ``CERT_STEP`` (a root near the segment turns the
+    phase by about π within a step: it is seen, never skipped) and Z is within 0.1 of an integer.
+    """
+    cdt = complex_dtype(A.dtype)
+    n = A.shape[-1]
+    Rp = _norm2(A) + _norm2(Ah) * jnp.exp(-beta * h)
+    W = jnp.maximum(2.0 * Rp, 1e-3 * (1.0 + jnp.abs(beta)))
+    w = W * jnp.linspace(0.0, 1.0, samples, dtype=A.dtype)
+    s = (beta + 1j * w).astype(cdt)
+    M, _ = _char_matrices(A, Ah, h, s)
+    d = s[:, None] - F[None, :]
+    unit = jnp.where(use[None, :], jnp.conj(d) / jnp.abs(jnp.where(use[None, :], d, 1.0)), 1.0)
+    sign = _slogdet_sign(M) * jnp.prod(unit, axis=1)
+    step = jnp.angle(sign[1:] * jnp.conj(sign[:-1]))
+    fine = jnp.all(jnp.abs(sign) > 0.5) & (jnp.max(jnp.abs(step)) <= CERT_STEP)
+    sW = s[-1]
+    X = (A.astype(cdt) + Ah.astype(cdt) * jnp.exp(-sW * h)) / sW
+    far = jnp.sum(jnp.angle(1.0 - lapack.eigvals(X))) - jnp.sum(jnp.where(use, jnp.angle(1.0 - F / sW), 0.0))
+    Z = ((n - jnp.sum(use)) * jnp.arctan2(W, beta) + far - jnp.sum(step)) / jnp.pi
+    Zr = jnp.round(Z)
+    return Zr, fine & jnp.isfinite(Z) & (jnp.abs(Z - Zr) <= 0.1)
+
+
+def _certified_one(A, Ah, h, num: int, N: int, newton: int, samples: int):
+    """:func:`_roots_one` at a small N, and whether its first root is certified the spectral abscissa.
+
+    The line Re s = β is put below the first root α (halfway to the next distinct real part among
+    the polished roots, at most one grid step of the count below α), and :func:`_count_right`,
+    with every distinct polished root (and its conjugate) divided out, must find no root right
+    of it: then the polished roots right of β are all the roots there, and the first returned
+    root is the rightmost. h = 0 needs no count (the starts are the eigenvalues of A + A_h,
+    whatever N). Anything else is not certified.
+    """
+    s, ok = _roots_one(A, Ah, h, num, N, newton)
+    sg = jax.lax.stop_gradient
+    A0, Ah0, h0, s0 = sg(A), sg(Ah), sg(h), sg(s)
+    positive = h0 > 0
+    h1 = jnp.where(positive, h0, 1.0)
+    valid = ok & jnp.isfinite(s0)
+    re = jnp.where(valid, s0.real, -jnp.inf)
+    alpha = re[0]                                   # s is sorted by decreasing real part
+    a = jnp.where(jnp.isfinite(alpha), alpha, 0.0)
+    nxt = jnp.max(jnp.where(re < a - 1e-9 * (1.0 + jnp.abs(a)), re, -jnp.inf))
+    grid = 2.0 * (_norm2(A0) + _norm2(Ah0) * jnp.exp(-a * h1)) / (samples - 1)
+    beta = a - jnp.minimum(0.5 * (a - nxt), grid)
+    rho = jnp.abs(beta + 2j * (_norm2(A0) + _norm2(Ah0) * jnp.exp(-beta * h1)))
+    u = s0.real + 1j * jnp.abs(s0.imag)             # the roots moved to the upper half-plane
+    i = jnp.arange(u.shape[-1])
+    same = (jnp.abs(u[:, None] - u[None, :]) <= 1e-6 * (1.0 + jnp.abs(u[:, None]))) & valid[None, :]
+    first = valid & ~jnp.any(same & (i[None, :] < i[:, None]), axis=1)
+    upper = first & (jnp.abs(u) < 0.9 * rho) & (u.real != beta)
+    F = jnp.concatenate([u, jnp.conj(u)])           # closed under conjugation
+    use = jnp.concatenate([upper, upper & (u.imag > 1e-9 * (1.0 + jnp.abs(u)))])
+    Z, conclusive = _count_right(A0, Ah0, h1, beta, F, use, samples)
+    counted = conclusive & (Z == 0) & upper[0]
+    return s, ok, valid[0] & jnp.where(positive, counted, True)
+
+
+@partial(jax.jit, static_argnames=("num", "N", "newton", "samples"))
+def _certified_batched(A, Ah, h, num, N, newton, samples):
+    """Flat batch → roots (B, num), status (B, num), certified (B,) of :func:`_certified_one`."""
+    n = A.shape[-1]
+    m = n * (N + 1)
+    one = lambda a, b, c: _certified_one(a, b, c, num, N, newton, samples)
+    return chunked_map(one, (A, Ah, h), chunk_size(max(64 * m * m, 64 * samples * n * n)))
+
+
+def _certified(A, Ah, h, num: int, newton: int):
+    """Default-N roots of a flat batch whose first root is the certified abscissa: the small
+    collocation and the count of :func:`_certified_one` first; the systems it does not certify
+    (inconclusive count, a root missed, NaN input) take :func:`_two_pass`. Returns roots, status
+    and the number of systems that fell back; None inside ``jit``/``vmap`` (values unknown)."""
+    n = A.shape[-1]
+    s, ok, cert = _certified_batched(A, Ah, h, max(num, CERT_ROOTS), CERT_NODES, newton, max(48, CERT_SAMPLES * n))
+    s, ok = s[:, :num], ok[:, :num]
+    cert = _concrete(cert)
+    if cert is None:
+        return None
+    bad = np.flatnonzero(~cert)
+    if bad.size:
+        size = _padded(bad.size)
+        pick = jnp.asarray(np.concatenate([bad, np.full(size - bad.size, bad[0])]))
+        s2, ok2 = _two_pass(A[pick], Ah[pick], h[pick], num, newton, 1)
+        s, ok = s.at[pick[:bad.size]].set(s2[:bad.size]), ok.at[pick[:bad.size]].set(ok2[:bad.size])
+    return s, ok, bad.size
+
+
 @partial(jax.jit, static_argnames=("num", "N", "newton", "depth"))
 def _roots_batched(A, Ah, h, num, N, newton, depth=1):
     """Flat batch (B, n, n), (B, n, n), (B,) → roots (B, num), status (B, num), resolved (B,), R (B,).
@@ -465,7 +579,10 @@ def _rightmost(A, Ah, h, num: int, N, newton: int, depth: int):
     batch, n = A.shape[:-2], A.shape[-1]
     flat = (A.reshape((-1, n, n)), Ah.reshape((-1, n, n)), h.reshape(-1))
     if N is None:
-        s, ok = _two_pass(*flat, num, newton, depth)
+        out = None
+        if depth == 1 and n >= CERT_MIN_N and flat[0].shape[0] and newton > 0 and _concrete(flat[2]) is not None:
+            out = _certified(*flat, num, newton)
+        s, ok = _two_pass(*flat, num, newton, depth) if out is None else out[:2]
     else:
         s, ok, _, _ = _roots_batched(*flat, num, int(N), newton)
     return s.reshape(batch + s.shape[-1:]), ok.reshape(batch + ok.shape[-1:])
