@@ -33,7 +33,8 @@ PLAUSIBLE = 1.02        # slack on |s| ≤ ‖A‖ + ‖A_h‖ e^{−Re(s) h} fo
 CERT_MIN_N = 6          # from this n the default N of the abscissa is certified by a count (eig dominates)
 CERT_NODES = 3          # collocation intervals of the certified path's starts
 CERT_ROOTS = 8          # roots the certified path polishes (and divides out of the count), at least
-CERT_SAMPLES = 6        # points of the argument-principle count on [0, W] per state (at least 48)
+CERT_SAMPLES = 3        # points of the argument-principle count on [0, W] per state (at least 32)
+CERT_STRETCH = 2.5      # the count's points are W sinh(c t)/sinh(c), t uniform: 2.4× denser near ω = 0
 CERT_STEP = np.pi / 4   # largest phase step of det M between neighbouring points the count accepts
 
 
@@ -287,7 +288,7 @@ def _count_right(A, Ah, h, beta, F, use, samples: int):
 
     F must be closed under conjugation (where used), off the line Re s = β and inside
     |s| < |β + jW|. Every root with Re s ≥ β has |s| ≤ R' = ‖A‖ + ‖A_h‖ e^{−βh}. The contour is the
-    segment Re s = β, |Im s| ≤ W = 2R', and the arc |s| = |β + jW| right of it, where
+    segment Re s = β, |Im s| ≤ W = 2R' (points W sinh(c t)/sinh(c), c = ``CERT_STRETCH``), and the arc |s| = |β + jW| right of it, where
     X = (A + A_h e^{−sh})/s has ‖X‖ ≤ 1/2, so det M = sⁿ det(I − X) and
     log det(I − X) = Σ Log(1 − λᵢ(X)) is analytic there (no root, no branch cut), as is each
     Log(1 − r/s). The phase on the arc therefore follows from one n×n eigenproblem at s = β + jW;
@@ -305,7 +306,8 @@ def _count_right(A, Ah, h, beta, F, use, samples: int):
     n = A.shape[-1]
     Rp = _norm2(A) + _norm2(Ah) * jnp.exp(-beta * h)
     W = jnp.maximum(2.0 * Rp, 1e-3 * (1.0 + jnp.abs(beta)))
-    w = W * jnp.linspace(0.0, 1.0, samples, dtype=A.dtype)
+    # denser where the roots are (|ω| ≤ R' = W/2: there the phase turns), sparser beyond
+    w = W * jnp.sinh(CERT_STRETCH * jnp.linspace(0.0, 1.0, samples, dtype=A.dtype)) / np.sinh(CERT_STRETCH)
     s = (beta + 1j * w).astype(cdt)
     M, _ = _char_matrices(A, Ah, h, s)
     d = s[:, None] - F[None, :]
@@ -371,7 +373,7 @@ def _certified(A, Ah, h, num: int, newton: int):
     (inconclusive count, a root missed, NaN input) take :func:`_two_pass`. Returns roots, status
     and the number of systems that fell back; None inside ``jit``/``vmap`` (values unknown)."""
     n = A.shape[-1]
-    s, ok, cert = _certified_batched(A, Ah, h, max(num, CERT_ROOTS), CERT_NODES, newton, max(48, CERT_SAMPLES * n))
+    s, ok, cert = _certified_batched(A, Ah, h, max(num, CERT_ROOTS), CERT_NODES, newton, max(32, CERT_SAMPLES * n))
     s, ok = s[:, :num], ok[:, :num]
     cert = _concrete(cert)
     if cert is None:
@@ -608,6 +610,17 @@ def spectral_abscissa(A, Ah, h, *, N: int | None = None, num: int = 4, newton: i
     -----
     Accurate to about 1e-14 in float64 on simple roots (tests: Lambert W at 1e-8); float32 measured
     ~1e-7. On GPUs see :func:`rightmost_roots` (non-symmetric ``eig``).
+
+    With the default N, from n = ``CERT_MIN_N`` = 6 and outside ``jit``/``vmap``, the abscissa is
+    first taken from a cheap pass whose cost does not grow with the root bound R: a 3-interval
+    collocation, Newton on its 8 rightmost eigenvalues, and an argument-principle count of the
+    roots right of a line Re s = β just below the first one (det M(s) sampled on the line, the
+    polished roots divided out, the arc where |s| ≥ 2(‖A‖ + ‖A_h‖e^{−βh}) closed in closed form):
+    the first root is taken when the count is conclusive (every phase step ≤ π/4) and finds no
+    root besides the polished ones. Every other system runs the collocation path above, so the
+    answer is that path's (to rounding: both polish the same root). ``hinf_norm`` uses the same
+    roots. Float32 is enough for the count (a phase test at π/4 resolution) but not for a 1e-10
+    agreement of the abscissa.
 
     Examples
     --------
