@@ -619,8 +619,9 @@ def spectral_abscissa(A, Ah, h, *, N: int | None = None, num: int = 4, newton: i
     the first root is taken when the count is conclusive (every phase step ≤ π/4) and finds no
     root besides the polished ones. Every other system runs the collocation path above, so the
     answer is that path's (to rounding: both polish the same root). ``hinf_norm`` uses the same
-    roots. Float32 is enough for the count (a phase test at π/4 resolution) but not for a 1e-10
-    agreement of the abscissa.
+    roots. In float32 the count certifies as often (199 and 200 of 200 bench systems at n = 8
+    and 16) and the abscissa is within 9e-7 of float64's, as on the collocation path; a 1e-10
+    agreement needs float64.
 
     Examples
     --------
