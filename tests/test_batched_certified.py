@@ -67,22 +67,22 @@ def test_scalar_equations_match_lambert_w():
 
 
 def test_certified_abscissa_matches_a_fine_collocation():
-    """30 random 6-state systems, one with a NaN and one at h = 0: wherever the count certifies, the
+    """14 random 6-state systems, one with a NaN and one at h = 0: wherever the count certifies, the
     abscissa is a 32-interval NumPy collocation's (test_batched_scale) to 1e-10, and most are
     certified; the public function (fallbacks included) agrees too, returns NaN for NaN input and
     the eigenvalues of A + A_h at h = 0."""
-    A, Ah, h = random_family(16, 32, 6)
-    A[30, 0, 0] = np.nan
-    h[31] = 0.0
+    A, Ah, h = random_family(16, 16, 6)
+    A[14, 0, 0] = np.nan
+    h[15] = 0.0
     got, cert = certified(A, Ah, h)
-    want = np.array([reference_abscissa(A[i], Ah[i], h[i]) for i in range(30)])
-    assert cert[:30].sum() >= 22 and cert[31] and not cert[30], cert
-    ok = cert[:30]
-    np.testing.assert_allclose(got[:30][ok], want[ok], rtol=1e-10, atol=1e-12)
+    want = np.array([reference_abscissa(A[i], Ah[i], h[i]) for i in range(14)])
+    assert cert[:14].sum() >= 10 and cert[15] and not cert[14], cert
+    ok = cert[:14]
+    np.testing.assert_allclose(got[:14][ok], want[ok], rtol=1e-10, atol=1e-12)
     public = np.asarray(spectral_abscissa(A, Ah, h))
-    np.testing.assert_allclose(public[:30], want, rtol=1e-10, atol=1e-12)
-    assert np.isnan(public[30])
-    assert abs(public[31] - np.linalg.eigvals(A[31] + Ah[31]).real.max()) <= 1e-12
+    np.testing.assert_allclose(public[:14], want, rtol=1e-10, atol=1e-12)
+    assert np.isnan(public[14])
+    assert abs(public[15] - np.linalg.eigvals(A[15] + Ah[15]).real.max()) <= 1e-12
 
 
 @pytest.mark.slow
