@@ -102,9 +102,16 @@ def test_simulate_refuses_over_budget_with_an_estimate():
     assert out.z.shape == (4, 100, 1)
 
 
-def test_grouped_path_differentiates():
-    # jax.grad through the per-system grouping (n ≥ 6) against central differences
+@pytest.mark.parametrize("path", ["counted", "grouped"])
+def test_grouped_path_differentiates(path, monkeypatch):
+    # jax.grad through the counted path (n ≥ CERT_MIN_N) and through the per-system grouping (n ≥ 6, the counted
+    # path switched off) against central differences
     import jax
+
+    from jaxdelay.batched import _roots
+
+    if path == "grouped":
+        monkeypatch.setattr(_roots, "CERT_MIN_N", 10**6)
 
     rng = np.random.default_rng(0)
     n = 6
