@@ -42,7 +42,7 @@ def test_dynamic_structure_runs_the_dynamics_by_default(monkeypatch):
     calls = []
 
     def spy(system, plant, r, *args, **kw):
-        calls.append(r.extra.get("sof_started_gamma"))
+        calls.append(r.gamma)  # the candidate it runs against: the exact SOF embedding (it runs first)
         r.extra["dynamics_started_gamma"] = None
         return r
 
@@ -51,7 +51,7 @@ def test_dynamic_structure_runs_the_dynamics_by_default(monkeypatch):
     dyn = jd.Problem(s, jd.Dynamic(1), jd.DelayBounds(h_max=0.3))
     r = jd.design(dyn, method=jd.Descent(max_iter=4, starts=1))
     assert len(calls) == 1 and r.certified and "dynamics_started_gamma" in r.to_dict()
-    assert calls[0] == r.extra["sof_started_gamma"]
+    assert calls[0] == r.extra["sof_gamma"] and r.extra["sof_started_gamma"] <= calls[0]
     jd.design(dyn, method=jd.Descent(max_iter=4, starts=1, dynamics=False))
     assert len(calls) == 1
     jd.design(dyn, method=jd.NormDesign(jd.Descent(max_iter=4, starts=1, dynamics=False)))
@@ -62,6 +62,36 @@ def test_dynamic_structure_runs_the_dynamics_by_default(monkeypatch):
     assert e.value.field == "dynamics"
     jd.design(st, method=jd.Descent(max_iter=2, starts=1))
     assert len(calls) == 2
+
+
+@pytest.mark.parametrize("skip", [True, False])
+def test_sof_started_descent_skipped_only_below_the_threshold(monkeypatch, skip):
+    """The SOF-started descent runs after the dynamics-started design unless that one certified γ at most
+    SOF_STARTED_SKIP × the SOF's (here the dynamics-started result is the embedding itself, γ = the SOF's, and
+    the threshold is put just above 1 or at 0.5): skipped, the SOF-started γ reported is the embedding's."""
+    def dyn(system, plant, r, *args, **kw):
+        r.extra["dynamics_started_gamma"] = r.gamma
+        return r
+
+    descents = []
+    real = _dof._design_sof
+
+    def sof_started(*args, **kw):
+        descents.append(kw.get("start_cert"))
+        return real(*args, **kw)
+
+    monkeypatch.setattr(_dof, "_dynamics_started", dyn)
+    monkeypatch.setattr(_dof, "_design_sof", sof_started)
+    monkeypatch.setattr(_dof, "SOF_STARTED_SKIP", 1 + 1e-9 if skip else 0.5)
+    s = jd.load_system("paper:2")
+    r = jd.design(jd.Problem(s, jd.Dynamic(1), jd.DelayBounds(h_max=0.3)), method=jd.Descent(max_iter=4, starts=1))
+    assert r.certified and verify(s, r.certificate).certified and r.gamma <= r.extra["sof_gamma"] * (1 + 1e-9)
+    assert len(descents) == (0 if skip else 1)
+    if skip:
+        assert r.extra["sof_started_gamma"] == r.extra["sof_gamma"] == r.gamma
+        assert any("SOF-started descent was not run" in n for n in r.notes)
+    else:
+        assert descents[0] is not None and r.extra["sof_started_gamma"] == r.gamma
 
 
 def test_cli_dynamics_flags_map_to_the_options():

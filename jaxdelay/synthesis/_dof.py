@@ -61,18 +61,36 @@ def _design_dof(system, h_max, d, nc, gamma, opts: DesignOptions, count):
     plant = augment(system, nc)
     cond = condition_name(True, d is not None)
     start = _embed_sof(system, sof.certificate, nc) if sof.certificate is not None else None
+    # the dynamics-started descent gets DYN_ITER iterations (a user's max_iter in all), restarted at its stalls
+    # (DYN_STALL); the convergence test ends it earlier
+    dyn, dyn_opts = opts.dynamics_on(True) and opts.explore, dof_opts.with_(max_iter=opts.budget(DYN_ITER))
+    first = None
+    if dyn and start is not None and gamma is None:
+        # the dynamics-started design first, against the exact SOF embedding: the SOF-started descent runs
+        # only where it can matter (SOF_STARTED_SKIP)
+        first = _dynamics_started(system, plant, _embedded(system, start, h_max, d, cond, count), sof, h_max, d, nc,
+                                  gamma, dyn_opts, cond, count)
+        g = first.extra.get("dynamics_started_gamma")
+        if g is not None and first.certified and first.gamma <= SOF_STARTED_SKIP * start.gamma:
+            first.extra["sof_started_gamma"] = start.gamma
+            first.notes.append(f"the SOF-started descent was not run: the dynamics-started design certified "
+                               f"{first.gamma:.6g}, below {SOF_STARTED_SKIP:g} × the SOF's {start.gamma:.6g}; the "
+                               f"SOF-started γ is that of its start, the exact SOF embedding")
+            dyn = False
     if start is None and warm_F is None:
         r = _design_sof(system, plant, True, h_max, d, gamma, dof_opts, count)
         r.notes.append("the SOF design gave no certificate to start from; the DOF design started from screened gains")
+    elif first is not None and not dyn:
+        r = first
     else:
         r = _design_sof(system, plant, True, h_max, d, gamma, dof_opts, count, warm_F=warm_F, start_cert=start)
-    if start is not None and (not r.certified or r.gamma > start.gamma):
-        _fall_back_to(r, start, gamma)  # never worse than the SOF it started from
-    r.extra["sof_started_gamma"] = r.gamma if r.certified else None
-    if opts.dynamics_on(True) and opts.explore and (gamma is None or not (r.certified and r.gamma <= gamma)):
-        # its descent gets DYN_ITER iterations (a user's max_iter in all): restarted at its stalls (DYN_STALL) it gets
-        # in 30 what it got in 60 without (Example 3, n_c = 4); the convergence test ends it earlier (Example 2)
-        dyn_opts = dof_opts.with_(max_iter=opts.budget(DYN_ITER))
+    if r is not first:
+        if start is not None and (not r.certified or r.gamma > start.gamma):
+            _fall_back_to(r, start, gamma)  # never worse than the SOF it started from
+        r.extra["sof_started_gamma"] = r.gamma if r.certified else None
+    if first is not None and r is not first:
+        r = _better_of(r, first)
+    elif dyn and (gamma is None or not (r.certified and r.gamma <= gamma)):
         r = _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, dyn_opts, cond, count)
     r.iterations += sof.iterations
     r.extra["sof_gamma"] = sof.gamma
@@ -104,6 +122,36 @@ def _sof_stage(system, h_max, d, gamma, opts: DesignOptions, count):
     sof = _design_sof_h(system, h_max, d, gamma, opts.with_(max_iter=half), count, warm_sof)
     return sof, total - half
 
+
+
+# The SOF-started descent (from the exact SOF embedding) is not run once the dynamics-started design has certified
+# γ at most this fraction of the SOF's: that descent stays near its start, in the record at most 1.6 % below it
+# (gen:3, 2.62492 → 2.58317; Example 3: 2.31983 → 2.31968; docs/dof-vs-sof.md), where Example 3's dynamics-started γ
+# is 0.09 to 0.2 (n_c = 4, 2) and gen:5's 32.4 against 105.5; its ~1 s was 5 % of Example 3's DOF design (n_c = 4)
+SOF_STARTED_SKIP = 0.5
+
+
+def _embedded(system, start: Certificate, h_max, d, cond, count) -> DesignResult:
+    """The exact SOF embedding ``start`` as a DOF result (no iteration): the candidate the dynamics-started design
+    runs against when it runs first."""
+    return DesignResult(True, start.gamma, h_max, d, start, 0, [start.gamma], "certified", 0.0, start.controller, [],
+                        "default", cond, count, collapsed_to_sof=True)
+
+
+def _better_of(r: DesignResult, first: DesignResult) -> DesignResult:
+    """The better of the SOF-started design ``r`` and the dynamics-started ``first`` (run against the embedding
+    before ``r``), carrying both records: ``first`` wins only when strictly better."""
+    if first.certified and first.extra.get("dynamics_started_gamma") is not None and \
+            (not r.certified or first.gamma < r.gamma):
+        first.extra["sof_started_gamma"] = r.extra.get("sof_started_gamma")
+        first.iterations += r.iterations
+        first.log = list(r.log) + list(first.log)
+        first.notes = [n for n in r.notes if "collapsed" not in n] + list(first.notes)
+        return first
+    r.extra.update({k: v for k, v in first.extra.items() if k != "sof_started_gamma"})
+    r.notes += first.notes
+    r.iterations += first.iterations
+    return r
 
 
 def _fall_back_to(r: DesignResult, start: Certificate, gamma) -> None:
@@ -201,13 +249,15 @@ def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions
 
 
 
-# The stall test of the descent from the norm design's certificate: once γ fell by less than 3 % over the last 5
+# The stall test of the descent from the norm design's certificate: once γ fell by less than 12 % over the last 5
 # accepted steps, the fixed-controller analysis of its point runs; a clearly better P restarts the descent from it,
 # otherwise the descent goes on without the test (see _probes._continue_and_polish). That descent gains slowly but
-# steadily (Example 3, n_c = 4: 0.3 % a step at iteration 60, 0.27 → 0.166 in 60 steps); restarted at its stalls
-# (iterations 22 and 48) it ends at 0.1247 in the same 60 steps.
-DYN_STALL = 0.03
-DYN_ITER = 30  # the descent's budget (a default of 60 before the stall test; see _design_dof)
+# steadily (Example 3, n_c = 4: 0.6 % a step at iteration 30 without restart); restarted earlier it gains more in the
+# same 30 iterations: certified γ with a threshold of 3 % / 12 %: Example 3, n_c = 4, 0.165852 / 0.0933462; n_c = 2,
+# 0.198782 / 0.196728; Example 2, n_c = 2, 1.96000 / 1.96000 (the test does not fire there). 8 % and 15 % were worse.
+DYN_STALL = 0.12
+DYN_ITER = 30  # the descent's budget (a default of 60 before the stall test; see _design_dof): 28 already lost on
+# Example 2 (1.960011 against 1.960002), 24 on Example 3, n_c = 2 (0.2014 against 0.1967)
 # its convergence test's window (RTOL_WINDOW = 2e-4 elsewhere): that descent is the last, and still gains there
 # (Example 2, n_c = 2: 1.4e-5 a step when 2e-4 over 5 steps stopped it at 1.96020)
 DYN_TOL = 2e-5

@@ -902,7 +902,9 @@ def norm_design(system: System, h_max: float, nc: int, *, static_gains=None, sta
                                 obj.delays, rows, obj.count, time.perf_counter() - t0, "none",
                                 ["no starting controller gives stable frozen loops at every delay of the grid"])
     x, f, origin = best
-    stable = obj.stable(x)
+    # below its level the small-gain value proves stability for every delay in [0, h_max] (see stable_along): the
+    # spectral abscissa check on N_CHECK delays (~7 evaluations) is skipped there, as it is along the runs
+    stable = getattr(obj, "stable_along", obj.stable)(x)
     f = obj.fine_norm(x) if (obj.margin or robust) else max(f, obj.fine_norm(x))  # only the real loops' norm bounds
     notes = pre + ([] if stable else
                    ["a frozen loop on the fine delay grid is not stable: the norm is not a valid bound"])
