@@ -127,7 +127,8 @@ def _sof_stage(system, h_max, d, gamma, opts: DesignOptions, count):
 # The SOF-started descent (from the exact SOF embedding) is not run once the dynamics-started design has certified
 # γ at most this fraction of the SOF's: that descent stays near its start, in the record at most 1.6 % below it
 # (gen:3, 2.62492 → 2.58317; Example 3: 2.31983 → 2.31968; docs/dof-vs-sof.md), where Example 3's dynamics-started γ
-# is 0.09 to 0.2 (n_c = 4, 2) and gen:5's 32.4 against 105.5; its ~1 s was 5 % of Example 3's DOF design (n_c = 4)
+# is 0.09 to 0.2 (n_c = 4, 2) and gen:5's 32.4 against 105.5; it was 1.0 s of Example 3's 22.8 s DOF design (n_c =
+# 4, load 7) and 6 of its 76 SDPs
 SOF_STARTED_SKIP = 0.5
 
 
@@ -143,6 +144,8 @@ def _better_of(r: DesignResult, first: DesignResult) -> DesignResult:
     before ``r``), carrying both records: ``first`` wins only when strictly better."""
     if first.certified and first.extra.get("dynamics_started_gamma") is not None and \
             (not r.certified or first.gamma < r.gamma):
+        for k, v in r.extra.items():
+            first.extra.setdefault(k, v)
         first.extra["sof_started_gamma"] = r.extra.get("sof_started_gamma")
         first.iterations += r.iterations
         first.log = list(r.log) + list(first.log)
@@ -254,7 +257,8 @@ def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions
 # otherwise the descent goes on without the test (see _probes._continue_and_polish). That descent gains slowly but
 # steadily (Example 3, n_c = 4: 0.6 % a step at iteration 30 without restart); restarted earlier it gains more in the
 # same 30 iterations: certified γ with a threshold of 3 % / 12 %: Example 3, n_c = 4, 0.165852 / 0.0933462; n_c = 2,
-# 0.198782 / 0.196728; Example 2, n_c = 2, 1.96000 / 1.96000 (the test does not fire there). 8 % and 15 % were worse.
+# 0.198782 / 0.196728; Example 2, n_c = 2, 1.96000 / 1.96000 (the test does not fire there); it costs 4 more SDPs
+# (fixed-controller analyses) on Example 3, n_c = 4. 8 % (16–24 iterations) and 15 % (26, n_c = 2) did worse.
 DYN_STALL = 0.12
 DYN_ITER = 30  # the descent's budget (a default of 60 before the stall test; see _design_dof): 28 already lost on
 # Example 2 (1.960011 against 1.960002), 24 on Example 3, n_c = 2 (0.2014 against 0.1967)
