@@ -76,8 +76,10 @@ def test_conic_data_matches_the_cvxpy_statement(n, p, seed, name, d, d_min):
     point = ("optimal", "optimal_inaccurate")
     assert (st in point) == (st2 in point), (st, st2)
     if st in point:
-        # the order-2 split-interval SDP (105 unknowns at n = 2) leaves the two optima 1.4e-5 apart (n = 2, seed 0)
-        tight = 1e-4 if name.startswith("bessel-legendre") else 1e-5
+        # the order-2 split-interval SDP (105 unknowns at n = 2) leaves the two optima 1.4e-5 apart (n = 2, seed 0);
+        # the two-sided Wirtinger one 4.8e-5 (n = 2, seed 0: each 2.4e-5 from Clarabel's optimum at 1e-12 tolerances,
+        # on either side of it, with the conic rows congruence-scaled)
+        tight = 1e-4 if name.startswith("bessel-legendre") or d_min is not None else 1e-5
         assert g == pytest.approx(g2, rel=tight if st == st2 == "optimal" else 1e-3), (st, st2)
 
 

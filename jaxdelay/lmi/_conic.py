@@ -87,7 +87,7 @@ def svec(k):
 def psd_rows(M, sign: float, eps: float):
     """Clarabel rows of ``sign``·M − εI ⪰ 0 for a stack M = [M(0); M(e_1); …; M(e_K)] of one affine
     matrix at the zero point and the unit points (symmetrised: (M + M')/2, as cvxpy's ``lmi_le``):
-    (A dense, b, order) with s = b − A x = svec(sign·M(x) − εI)."""
+    (A dense, b, order) with s = b − A x = svec(D (sign·M(x) − εI) D), D = diag(:func:`congruence_scaling` (M))."""
     M = np.asarray(M)
     M = 0.5 * (M + np.swapaxes(M, -1, -2))
     k = M.shape[-1]
@@ -96,7 +96,37 @@ def psd_rows(M, sign: float, eps: float):
     base, cols = flat[0], flat[1:] - flat[0]
     A = -sign * cols.T
     b = sign * base - eps * np.eye(k).reshape(-1, order="F")[rk] * sk
-    return A, b, k
+    # the same cone in congruent rows, D (sign·M − εI) D ⪰ 0: the feasible set and the point x are unchanged, the
+    # solver sees rows of one magnitude (a gain ~1e4, Example 1, puts 1e4–1e8 between rows of one block, and
+    # Clarabel, which can scale a PSD cone only as a whole, failed there or stopped inaccurate)
+    dk = congruence_scaling(M)
+    w = np.outer(dk, dk).reshape(-1, order="F")[rk]
+    return A * w[:, None], b * w, k
+
+
+def congruence_scaling(M, sweeps: int = 3) -> np.ndarray:
+    """The diagonal d of a congruence D = diag(d) that equilibrates the affine matrix M(x): symmetric Ruiz sweeps
+    on C_ij = max over the stack of |M_ij| (the constant part and every coefficient), d_i ← d_i / √(max_j d_i C_ij d_j),
+    so that every row of D C D has its largest entry near 1.
+
+    Parameters
+    ----------
+    M : ndarray, shape (K, k, k)
+        The stack of one affine matrix at the zero point and the unit points (as :func:`psd_rows` takes it).
+    sweeps : int
+        Ruiz sweeps (each one moves every row's largest entry towards 1).
+
+    Returns
+    -------
+    ndarray, shape (k,)
+        Positive scale factors (1 on a row that is zero everywhere).
+    """
+    C = np.abs(np.asarray(M)).max(axis=0)
+    d = np.ones(C.shape[0])
+    for _ in range(sweeps):
+        r = (C * d[:, None] * d[None, :]).max(axis=1)
+        d = d / np.sqrt(np.where(r > 0, r, 1.0))
+    return d
 
 
 BY_UNKNOWN_FROM = 100
