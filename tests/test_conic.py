@@ -127,3 +127,33 @@ def test_a_non_finite_gain_is_left_to_cvxpy():
     fg = FixedGainData(s, PaperCondition(rate_bound=False, dof=False), 1e-7)
     coef = PaperCondition(rate_bound=False, dof=False).coefficients(0.3, None, NUMPY)
     assert fg.data(np.full_like(F, np.nan), coef) is None and fg.stackable
+
+
+def test_psd_rows_are_a_congruence_of_the_block():
+    """psd_rows writes D (sign·M(x) − εI) D ⪰ 0 with D = diag(congruence_scaling(M)): at random points its slack is
+    that congruence of the matrix evaluated directly (so the same inertia, by Sylvester's law: the same feasible
+    set), and the rows of a block whose entries span 10⁻³–10⁴ (a gain ~10⁴ in the loop) come out of one magnitude."""
+    from jaxdelay.lmi._conic import congruence_scaling, psd_rows, svec
+
+    rng = np.random.default_rng(7)
+    k, K, eps = 5, 6, 1e-7
+    scale = np.diag(10.0 ** np.array([-3.0, 0.0, 2.0, 4.0, 1.0]))
+    M = np.array([scale @ rng.normal(size=(k, k)) @ scale for _ in range(K + 1)])
+    A, b, order = psd_rows(M, -1.0, eps)
+    d = congruence_scaling(0.5 * (M + np.swapaxes(M, 1, 2)))   # of the symmetrised block, as psd_rows takes it
+    rk, sk = svec(k)
+    for _ in range(3):
+        x = rng.normal(size=K)
+        Mx = M[0] + np.tensordot(x, M[1:] - M[0], 1)
+        ref = -0.5 * (Mx + Mx.T) - eps * np.eye(k)
+        got = np.zeros(k * k)
+        got[rk] = (b - A @ x) / sk
+        got = got.reshape(k, k, order="F")
+        got = np.triu(got) + np.triu(got, 1).T
+        want = np.diag(d) @ ref @ np.diag(d)
+        assert order == k and np.allclose(got, want, rtol=1e-10, atol=1e-12 * np.abs(want).max())
+        assert np.array_equal(np.sign(np.linalg.eigvalsh(got)), np.sign(np.linalg.eigvalsh(ref)))
+    C = np.abs(0.5 * (M + np.swapaxes(M, 1, 2))).max(axis=0)
+    rows = lambda X: np.abs(X).max(axis=1)
+    assert rows(C).max() / rows(C).min() > 1e6
+    assert rows(np.diag(d) @ C @ np.diag(d)).max() / rows(np.diag(d) @ C @ np.diag(d)).min() < 10
