@@ -76,10 +76,8 @@ def test_conic_data_matches_the_cvxpy_statement(n, p, seed, name, d, d_min):
     point = ("optimal", "optimal_inaccurate")
     assert (st in point) == (st2 in point), (st, st2)
     if st in point:
-        # the order-2 split-interval SDP (105 unknowns at n = 2) leaves the two optima 1.4e-5 apart (n = 2, seed 0);
-        # the two-sided Wirtinger one 4.8e-5 (n = 2, seed 0: each 2.4e-5 from Clarabel's optimum at 1e-12 tolerances,
-        # on either side of it, with the conic rows congruence-scaled)
-        tight = 1e-4 if name.startswith("bessel-legendre") or d_min is not None else 1e-5
+        # the order-2 split-interval SDP (105 unknowns at n = 2) leaves the two optima 1.4e-5 apart (n = 2, seed 0)
+        tight = 1e-4 if name.startswith("bessel-legendre") else 1e-5
         assert g == pytest.approx(g2, rel=tight if st == st2 == "optimal" else 1e-3), (st, st2)
 
 
@@ -130,7 +128,8 @@ def test_a_non_finite_gain_is_left_to_cvxpy():
 
 
 def test_psd_rows_are_a_congruence_of_the_block():
-    """psd_rows writes D (sign·M(x) − εI) D ⪰ 0 with D = diag(congruence_scaling(M)): at random points its slack is
+    """psd_rows(scaled=True) writes D (sign·M(x) − εI) D ⪰ 0, D = diag(congruence_scaling(M)) (and sign·M(x) − εI ⪰ 0
+    without): at random points its slack is
     that congruence of the matrix evaluated directly (so the same inertia, by Sylvester's law: the same feasible
     set), and the rows of a block whose entries span 10⁻³–10⁴ (a gain ~10⁴ in the loop) come out of one magnitude."""
     from jaxdelay.lmi._conic import congruence_scaling, psd_rows, svec
@@ -139,7 +138,8 @@ def test_psd_rows_are_a_congruence_of_the_block():
     k, K, eps = 5, 6, 1e-7
     scale = np.diag(10.0 ** np.array([-3.0, 0.0, 2.0, 4.0, 1.0]))
     M = np.array([scale @ rng.normal(size=(k, k)) @ scale for _ in range(K + 1)])
-    A, b, order = psd_rows(M, -1.0, eps)
+    A, b, order = psd_rows(M, -1.0, eps, scaled=True)
+    A0, b0, _ = psd_rows(M, -1.0, eps)                       # the plain rows: d = 1
     d = congruence_scaling(0.5 * (M + np.swapaxes(M, 1, 2)))   # of the symmetrised block, as psd_rows takes it
     rk, sk = svec(k)
     for _ in range(3):
@@ -151,6 +151,10 @@ def test_psd_rows_are_a_congruence_of_the_block():
         got = got.reshape(k, k, order="F")
         got = np.triu(got) + np.triu(got, 1).T
         want = np.diag(d) @ ref @ np.diag(d)
+        plain = np.zeros(k * k)
+        plain[rk] = (b0 - A0 @ x) / sk
+        plain = plain.reshape(k, k, order="F")
+        assert np.allclose(np.triu(plain) + np.triu(plain, 1).T, ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
         assert order == k and np.allclose(got, want, rtol=1e-10, atol=1e-12 * np.abs(want).max())
         assert np.array_equal(np.sign(np.linalg.eigvalsh(got)), np.sign(np.linalg.eigvalsh(ref)))
     C = np.abs(0.5 * (M + np.swapaxes(M, 1, 2))).max(axis=0)

@@ -135,7 +135,7 @@ class AnalysisProblem:
             self._point = self._read(F)
             return status, attempts
         status, attempts, pt = _solvers.solve_data(data, chain, lambda: (self._loaded(F, h_max, d), lambda: self._read(F)),
-                                                   lead=lead)
+                                                   lead=lead, rescaled=lambda: self.conic.data(F, coef, scaled=True))
         if isinstance(pt, np.ndarray):  # NaN entries stay: the certification says the solver returned NaN
             mats, g2 = self.conic.unpack(pt)
             pt = LKPoint({k: mats.get(k) for k in ("P", "Q", "R", "S")} | mats, g2, F)

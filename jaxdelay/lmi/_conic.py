@@ -84,10 +84,11 @@ def svec(k):
     return np.array([i + j * k for i, j in idx]), np.array([1.0 if i == j else math.sqrt(2.0) for i, j in idx])
 
 
-def psd_rows(M, sign: float, eps: float):
+def psd_rows(M, sign: float, eps: float, scaled: bool = False):
     """Clarabel rows of ``sign``·M − εI ⪰ 0 for a stack M = [M(0); M(e_1); …; M(e_K)] of one affine
     matrix at the zero point and the unit points (symmetrised: (M + M')/2, as cvxpy's ``lmi_le``):
-    (A dense, b, order) with s = b − A x = svec(D (sign·M(x) − εI) D), D = diag(:func:`congruence_scaling` (M))."""
+    (A dense, b, order) with s = b − A x = svec(sign·M(x) − εI), or with ``scaled`` the congruent
+    svec(D (sign·M(x) − εI) D), D = diag(:func:`congruence_scaling` (M))."""
     M = np.asarray(M)
     M = 0.5 * (M + np.swapaxes(M, -1, -2))
     k = M.shape[-1]
@@ -96,9 +97,11 @@ def psd_rows(M, sign: float, eps: float):
     base, cols = flat[0], flat[1:] - flat[0]
     A = -sign * cols.T
     b = sign * base - eps * np.eye(k).reshape(-1, order="F")[rk] * sk
+    if not scaled:
+        return A, b, k
     # the same cone in congruent rows, D (sign·M − εI) D ⪰ 0: the feasible set and the point x are unchanged, the
     # solver sees rows of one magnitude (a gain ~1e4, Example 1, puts 1e4–1e8 between rows of one block, and
-    # Clarabel, which can scale a PSD cone only as a whole, failed there or stopped inaccurate)
+    # Clarabel, which can scale a PSD cone only as a whole, fails there or stops inaccurate)
     dk = congruence_scaling(M)
     w = np.outer(dk, dk).reshape(-1, order="F")[rk]
     return A * w[:, None], b * w, k
@@ -165,7 +168,7 @@ class FixedGainData:
         self.g2 = stack(g2)
         self._probe = np.random.default_rng(0).standard_normal(self.size)   # the check's point
         self._probe_mats, self._probe_g2 = self.unpack(self._probe)
-        self._positive = None   # the positive blocks' rows (built on first use)
+        self._positive = {}     # the positive blocks' rows, plain and congruence-scaled (built on first use)
         self.stackable = True   # False once a stacked evaluation failed or disagreed: cvxpy from then on
 
     def unpack(self, x):
@@ -173,25 +176,28 @@ class FixedGainData:
         mats = {name: np.tensordot(x[o:o + len(E)], E, 1) for (name, _, _), E, o in zip(self.vars, self.bases, self.offsets)}
         return mats, float(x[-1])
 
-    def data(self, F, coef):
+    def data(self, F, coef, scaled: bool = False):
         """The SDP at gain F and the condition's coefficients ``coef`` (floats), or None when a
         builder's stacked evaluation does not match its unstacked one (or F or a coefficient is not
-        finite). The positive blocks do not depend on F or ``coef``: their rows are built once."""
+        finite). The positive blocks do not depend on F or ``coef``: their rows are built once. ``scaled``: each
+        block's rows congruence-scaled (:func:`psd_rows`), the same SDP for a solver that failed on the plain rows."""
         cond, nv = self.condition, self.plant.n_vertices
         F = np.asarray(F, float)
         if not (np.all(np.isfinite(F)) and all(np.isfinite(float(c)) for c in coef.values())):
             return None  # the cvxpy statement reports what the solvers make of it
         if not self.stackable:
             return None
-        if self._positive is None:
-            self._positive = self._rows(lambda lk, g2, ops: [(1.0, M) for _, M in cond.positive(lk, ops)])
-        negative = None if self._positive is None else self._rows(
+        if scaled not in self._positive:
+            self._positive[scaled] = self._rows(lambda lk, g2, ops: [(1.0, M) for _, M in cond.positive(lk, ops)],
+                                                scaled)
+        positive = self._positive[scaled]
+        negative = None if positive is None else self._rows(
             lambda lk, g2, ops: [(-1.0, M) for i in range(nv) for _, M in cond.negative(self.plant.vertex(i), F, lk, coef,
-                                                                                         g2, ops=ops)])
+                                                                                         g2, ops=ops)], scaled)
         if negative is None:
             return None
         rows_A, b, cones = [], [], []
-        for A, bb, k in self._positive + negative:
+        for A, bb, k in positive + negative:
             rows_A.append(A)
             b.append(bb)
             cones.append(("psd", k))
@@ -204,7 +210,7 @@ class FixedGainData:
         c[-1] = 1.0
         return ConicData(c, sp.csc_matrix(np.concatenate(rows_A)), np.concatenate(b), cones)
 
-    def _rows(self, blocks):
+    def _rows(self, blocks, scaled: bool = False):
         """[(A, b, order)] of ``blocks(lk, γ², ops)`` = [(sign, matrix)] on the stack of unit points, each
         checked against the unstacked evaluation at the random point ``_probe``; None (and
         :attr:`stackable` False from then on) when the builder raises on stacks or the two disagree."""
@@ -222,7 +228,7 @@ class FixedGainData:
             if not self._agrees(M, R):
                 self.stackable = False
                 return None
-            out.append(psd_rows(M, sign, self.eps))
+            out.append(psd_rows(M, sign, self.eps, scaled))
         return out
 
     def _by_unknown(self, blocks):

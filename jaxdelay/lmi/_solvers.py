@@ -298,7 +298,7 @@ def _direct(name: str, data: ConicData) -> tuple[str, Attempt, np.ndarray | None
     return raw.status, att, raw.x if present else None
 
 
-def solve_data(data: ConicData, chain: list[str] | None, fallback, lead: str | None = None
+def solve_data(data: ConicData, chain: list[str] | None, fallback, lead: str | None = None, rescaled=None
                ) -> tuple[str, list[Attempt], np.ndarray | None]:
     """Solve conic data: the solver :func:`lead_solver` picks by size (CVXOPT or Clarabel, directly on the data:
     no modelling layer, nothing to canonicalise) when Clarabel is first in ``chain``. A CVXOPT point is returned
@@ -306,7 +306,9 @@ def solve_data(data: ConicData, chain: list[str] | None, fallback, lead: str | N
     Clarabel when it does not verify); after CVXOPT returned no point, Clarabel on the same data; when Clarabel
     is not clean, the whole chain (Clarabel included: a different statement can succeed where the data failed) on ``fallback()`` = (a cvxpy statement of the
     same SDP, a function returning its point) (see :func:`solve`). ``lead`` overrides the size rule
-    (``"CLARABEL"``: the fallback of a CVXOPT point that did not verify). Returns (status, attempts, point):
+    (``"CLARABEL"``: the fallback of a CVXOPT point that did not verify). ``rescaled()`` (optional) gives the same SDP
+    in equilibrated rows (or None): when Clarabel is not clean on ``data``, Clarabel on it comes before the fallback
+    (a clean status ends it; an inaccurate point is a candidate after any earlier one). Returns (status, attempts, point):
     x (the data's variables) from a direct solve, ``read()``'s value from the fallback, None when no point
     came back. A clean status (optimal or infeasible) ends it; an inaccurate one is kept as the candidate
     if the chain finds nothing clean."""
@@ -322,6 +324,17 @@ def solve_data(data: ConicData, chain: list[str] | None, fallback, lead: str | N
                 # CVXOPT's point with an inaccurate status goes to the verifier as it is (Wirtinger at n = 12:
                 # 'unknown' after 36 iterations, and it verifies); one that does not verify is solved again
                 # with Clarabel by the caller (solve_fixed_gain), where Clarabel's fallbacks take minutes
+                return status, attempts, x
+            if x is not None and candidate is None:
+                candidate = (status, x)
+        alt = None if rescaled is None else rescaled()
+        if alt is not None:
+            # Example 1 at |F| ~ 4·10⁴: Clarabel fails (solver_error) on the plain rows, whose magnitudes span 1e4–1e8
+            # within a block, and solves the equilibrated ones; kept second so that a clean solve of the plain rows
+            # stays what it was
+            status, att, x = _direct("CLARABEL", alt)
+            attempts.append(att)
+            if status in SOLUTION_PRESENT or status in INFEASIBLE:
                 return status, attempts, x
             if x is not None and candidate is None:
                 candidate = (status, x)
