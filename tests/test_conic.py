@@ -128,10 +128,10 @@ def test_a_non_finite_gain_is_left_to_cvxpy():
 
 
 def test_psd_rows_are_a_congruence_of_the_block():
-    """psd_rows(scaled=True) writes D (sign·M(x) − εI) D ⪰ 0, D = diag(congruence_scaling(M)) (and sign·M(x) − εI ⪰ 0
-    without): at random points its slack is
-    that congruence of the matrix evaluated directly (so the same inertia, by Sylvester's law: the same feasible
-    set), and the rows of a block whose entries span 10⁻³–10⁴ (a gain ~10⁴ in the loop) come out of one magnitude."""
+    """psd_rows(scaled=True) writes D (sign·M(x) − εI) D ⪰ 0, D = diag(congruence_scaling(M)), and sign·M(x) − εI ⪰ 0
+    without: at random points its slack is the matrix evaluated directly, or that congruence of it (the same inertia,
+    by Sylvester's law: the same feasible set); the rows of a block whose entries span 10⁻³–10⁴ (a gain ~10⁴ in the
+    loop) come out of one magnitude."""
     from jaxdelay.lmi._conic import congruence_scaling, psd_rows, svec
 
     rng = np.random.default_rng(7)
