@@ -100,8 +100,8 @@ def psd_rows(M, sign: float, eps: float, scaled: bool = False):
     if not scaled:
         return A, b, k
     # the same cone in congruent rows, D (sign·M − εI) D ⪰ 0: the feasible set and the point x are unchanged, the
-    # solver sees rows of one magnitude (a gain ~1e4, Example 1, puts 1e4–1e8 between rows of one block, and
-    # Clarabel, which can scale a PSD cone only as a whole, fails there or stops inaccurate)
+    # solver sees rows of one magnitude (Example 1's gain |F| = 4.4e4 puts the rows' largest entries 1 to 9.8e3 apart
+    # in one block, and Clarabel, which can scale a PSD cone only as a whole, fails there or stops inaccurate)
     dk = congruence_scaling(M)
     w = np.outer(dk, dk).reshape(-1, order="F")[rk]
     return A * w[:, None], b * w, k

@@ -329,9 +329,9 @@ def solve_data(data: ConicData, chain: list[str] | None, fallback, lead: str | N
                 candidate = (status, x)
         alt = None if rescaled is None else rescaled()
         if alt is not None:
-            # Example 1 at |F| ~ 4·10⁴: Clarabel fails (solver_error) on the plain rows, whose magnitudes span 1e4–1e8
-            # within a block, and solves the equilibrated ones; kept second so that a clean solve of the plain rows
-            # stays what it was
+            # Example 1 at |F| = 4.4·10⁴ (Theorem 1, h_max 1.21): Clarabel fails (solver_error) on the plain rows, whose
+            # largest entries span 1 to 9.8e3 in one block, and solves the equilibrated ones (0.84 to 1); second, so
+            # that a clean solve of the plain rows stays what it was
             status, att, x = _direct("CLARABEL", alt)
             attempts.append(att)
             if status in SOLUTION_PRESENT or status in INFEASIBLE:
