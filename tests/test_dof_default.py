@@ -119,6 +119,50 @@ def test_generated_plant_dof_never_worse_than_sof_plumbing(monkeypatch, seed, n,
     assert got and r.gamma <= min(got) * (1 + 1e-9)
 
 
+@pytest.mark.parametrize("sg_certifies", [True, False])
+def test_small_gain_controller_certified_at_h_max_first(monkeypatch, sg_certifies):
+    """Where the small-gain objective proved nothing, both norm designs' controllers are certified at h_max
+    first; the continuation in h_max (the long part) runs only where neither certified there, the constant-delay
+    controller's first. Plumbing: two fixed candidates (the SOF gain embedded), the constant-delay one's
+    certification at h_max made to fail; every γ is the exact verifier's."""
+    from jaxdelay.synthesis import _norm_design
+
+    made, continued = {}, []
+
+    def fake(system, h_max, nc, *, static_gains=None, small_gain=None, **kw):
+        key = "sg" if small_gain is not None else "cd"
+        Fbar = embed_static(np.asarray(static_gains[0], float), nc, a=2.0 if key == "sg" else 3.0, spread=1e-3,
+                            rng=np.random.default_rng(len(made)))
+        made[key] = Controller.from_Fbar(Fbar, system.m, system.p, "dof")
+        levels = [(small_gain, 1.1 * small_gain)] if key == "sg" else []  # 10 % above its level: proved nothing
+        return NormDesignResult(made[key], 0.0, nc, h_max, True, np.zeros(1), [], 1, 0.0, key, [], 0.0, levels)
+
+    real_cert, real_cont = _norm_design.certify_controller, _dof._continued_in_h
+
+    def cert(system, controller, h, *a, **kw):
+        fails = controller is made["cd"] or (controller is made["sg"] and not sg_certifies)
+        return (None, controller, jd.types.SolveCount(), ["made to fail"]) if fails and h == 0.3 else \
+            real_cert(system, controller, h, *a, **kw)
+
+    def cont(system, controller, *a, **kw):
+        continued.append(controller)
+        return real_cont(system, controller, *a, **kw)
+
+    monkeypatch.setattr(_dof, "_norm_design", lambda system, h, nc, opts, kw: fake(system, h, nc, **kw))
+    monkeypatch.setattr(_norm_design, "certify_controller", cert)
+    monkeypatch.setattr(_dof, "_continued_in_h", cont)
+    s = jd.load_system("paper:2")
+    r = jd.design(jd.Problem(s, jd.Dynamic(1), jd.DelayBounds(h_max=0.3)), method=jd.Descent(max_iter=4, starts=1))
+    assert set(made) == {"sg", "cd"}
+    assert r.certified and verify(s, r.certificate).certified and r.gamma <= r.extra["sof_gamma"] * (1 + 1e-9)
+    g = r.extra["dynamics_started_gamma"]
+    if sg_certifies:
+        assert continued == [] and g is not None and r.extra["norm_design"]["origin"] == "sg"
+    else:
+        assert continued[:1] == [made["cd"]]  # the constant-delay controller's continuation first
+        assert len(continued) == (1 if g is not None else 2)
+
+
 @pytest.mark.slow  # the norm design compiles its objective for the plant's shape: minutes on 2 loaded cores
 @pytest.mark.parametrize("seed,n,p,vertices", [(11, 2, 1, 1)])
 def test_generated_plant_dof_never_worse_than_sof(seed, n, p, vertices):

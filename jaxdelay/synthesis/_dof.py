@@ -127,19 +127,32 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOp
         # small-gain objective's controller, constant-delay norm 44.2, no certificate)
         level = None
     kw = {"static_gains": statics, "small_gain": level}
-    nd, sg = _norm_design(system, h_max, nc, opts, kw), None
-    if nd.levels and not nd.small_gain_proved:
-        # the small-gain test proved nothing, not even the SOF's level (Example 2: 1.982 above 1.976; Example 1's
-        # matched high-gain loop, whose h_max·ẋ channel is huge): a conservative proxy then, and the constant-delay
-        # norms (the floor of any certificate) are the objective (Example 2, n_c = 2: γ 1.96020 against 1.96133)
-        r.notes.append(f"dynamics-started design: the small-gain objective ended at {nd.levels[0][1]:.4g}, above its "
-                       f"level {level:.4g} (it proved nothing); the constant-delay norms were minimised instead")
-        sg, nd = nd, _norm_design(system, h_max, nc, opts, dict(kw, small_gain=None))
-    out = _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count, nd=nd)
-    if sg is not None and out.extra.get("dynamics_started_gamma") is None:
+    nd = _norm_design(system, h_max, nc, opts, kw)
+    if not (nd.levels and not nd.small_gain_proved):
+        return _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count, nd=nd)
+    # the small-gain test proved nothing, not even the SOF's level (Example 2: 1.982 above 1.976; Example 1's
+    # matched high-gain loop, whose h_max·ẋ channel is huge): a conservative proxy then, and the constant-delay
+    # norms (the floor of any certificate) are the objective (Example 2, n_c = 2: γ 1.96020 against 1.96133)
+    r.notes.append(f"dynamics-started design: the small-gain objective ended at {nd.levels[0][1]:.4g}, above its "
+                   f"level {level:.4g} (it proved nothing); the constant-delay norms were minimised too")
+    sg, nd = nd, _norm_design(system, h_max, nc, opts, dict(kw, small_gain=None))
+    # both controllers are certified at h_max first (2 SDPs each where they certify), each certified one descended
+    # from, the better kept; the continuations in h_max run only where neither certified there. The constant-delay
+    # controller's continuation is long where it pays least: gen:5, n_c = 3 (h_max 0.8), 42.85 after 370 SDPs in
+    # 562 s, where the small-gain controller, certified at h_max, gave 32.39 in 235 s (before both were kept)
+    out = _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count, nd=sg, in_h=False)
+    kept = {k: out.extra.get(k) for k in ("norm_design", "dynamics_started_gamma")}
+    out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=nd, in_h=False)
+    if kept["dynamics_started_gamma"] is not None:
+        g = out.extra.get("dynamics_started_gamma")
+        if g is None or kept["dynamics_started_gamma"] <= g:  # the record is of the better one (``out`` is already)
+            out.extra.update(kept)
+        return out
+    out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=nd, at_h_max=False)
+    if out.extra.get("dynamics_started_gamma") is None:
         # the constant-delay norms' controller did not certify: the small-gain one's may
         # (own:1, n_c = 1: γ 1.9788, the SOF 2.0435)
-        out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=sg)
+        out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=sg, at_h_max=False)
     return out
 
 
@@ -166,9 +179,11 @@ def _structured_dynamics_started(system, plant, r, h_max, d, nc, gamma, opts: De
                              {"static_gains": (), "starts": starts, "structure": opts.structure})
 
 
-def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions, cond, count, nd_kw=None, nd=None):
-    """The norm design (keywords ``nd_kw``, or its result ``nd``), its controller certified (continued in h_max where
-    it does not certify at h_max), the descent from that certificate; the better of it and ``r``."""
+def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions, cond, count, nd_kw=None, nd=None,
+                      at_h_max=True, in_h=True):
+    """The norm design (keywords ``nd_kw``, or its result ``nd``), its controller certified (at h_max unless
+    ``at_h_max`` is False; else continued in h_max, unless ``in_h`` is False), the descent from that certificate;
+    the better of it and ``r``."""
     from ._norm_design import certify_controller
 
     st = opts.structure
@@ -181,13 +196,17 @@ def _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts: DesignOptions
                                                                        opts.gain_bound_kind):
         r.notes.append("dynamics-started design: the norm design gave no admissible controller")
         return r
-    cert, _, ns, why = certify_controller(system, nd.controller, h_max, d, cond, lower_bound=nd.norm, structure=st)
-    count += ns
+    cert, why = None, []
+    if at_h_max:
+        cert, _, ns, why = certify_controller(system, nd.controller, h_max, d, cond, lower_bound=nd.norm,
+                                              structure=st)
+        count += ns
     if cert is None:
-        r2 = _continued_in_h(system, nd.controller, h_max, d, nc, cond, opts, count, r.extra, nd.norm)
+        r2 = _continued_in_h(system, nd.controller, h_max, d, nc, cond, opts, count, r.extra, nd.norm) if in_h else None
         if r2 is None:
             r.notes.append("dynamics-started design: the norm-optimal controller (constant-delay norm "
-                           f"{nd.norm:.4g}) could not be certified: {'; '.join(why[:1])}")
+                           f"{nd.norm:.4g}) could not be certified{'' if in_h else ' at h_max'}"
+                           + (f": {why[0]}" if why else ""))
             return r
         cert = r2.certificate
     else:
