@@ -119,12 +119,12 @@ def test_generated_plant_dof_never_worse_than_sof_plumbing(monkeypatch, seed, n,
     assert got and r.gamma <= min(got) * (1 + 1e-9)
 
 
-@pytest.mark.parametrize("sg_certifies", [True, False])
-def test_small_gain_controller_certified_at_h_max_first(monkeypatch, sg_certifies):
+@pytest.mark.parametrize("at_h_max", ["sg", "cd", "none"])
+def test_small_gain_controller_certified_at_h_max_first(monkeypatch, at_h_max):
     """Where the small-gain objective proved nothing, both norm designs' controllers are certified at h_max
     first; the continuation in h_max (the long part) runs only where neither certified there, the constant-delay
-    controller's first. Plumbing: two fixed candidates (the SOF gain embedded), the constant-delay one's
-    certification at h_max made to fail; every γ is the exact verifier's."""
+    controller's first. Plumbing: two fixed candidates (the SOF gain embedded), the certification at h_max made
+    to fail for each but ``at_h_max`` ("sg", "cd" or "none"); every γ is the exact verifier's."""
     from jaxdelay.synthesis import _norm_design
 
     made, continued = {}, []
@@ -140,7 +140,7 @@ def test_small_gain_controller_certified_at_h_max_first(monkeypatch, sg_certifie
     real_cert, real_cont = _norm_design.certify_controller, _dof._continued_in_h
 
     def cert(system, controller, h, *a, **kw):
-        fails = controller is made["cd"] or (controller is made["sg"] and not sg_certifies)
+        fails = any(controller is made[k] for k in made if k != at_h_max)
         return (None, controller, jd.types.SolveCount(), ["made to fail"]) if fails and h == 0.3 else \
             real_cert(system, controller, h, *a, **kw)
 
@@ -156,8 +156,8 @@ def test_small_gain_controller_certified_at_h_max_first(monkeypatch, sg_certifie
     assert set(made) == {"sg", "cd"}
     assert r.certified and verify(s, r.certificate).certified and r.gamma <= r.extra["sof_gamma"] * (1 + 1e-9)
     g = r.extra["dynamics_started_gamma"]
-    if sg_certifies:
-        assert continued == [] and g is not None and r.extra["norm_design"]["origin"] == "sg"
+    if at_h_max != "none":
+        assert continued == [] and g is not None and r.extra["norm_design"]["origin"] == at_h_max
     else:
         assert continued[:1] == [made["cd"]]  # the constant-delay controller's continuation first
         assert len(continued) == (1 if g is not None else 2)

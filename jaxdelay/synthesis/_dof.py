@@ -143,9 +143,9 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOp
     out = _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count, nd=sg, in_h=False)
     kept = {k: out.extra.get(k) for k in ("norm_design", "dynamics_started_gamma")}
     out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=nd, in_h=False)
-    if kept["dynamics_started_gamma"] is not None:
-        g = out.extra.get("dynamics_started_gamma")
-        if g is None or kept["dynamics_started_gamma"] <= g:  # the record is of the better one (``out`` is already)
+    g_sg, g_cd = kept["dynamics_started_gamma"], out.extra.get("dynamics_started_gamma")
+    if g_sg is not None or g_cd is not None:
+        if g_sg is not None and (g_cd is None or g_sg <= g_cd):  # the record is of the better one, as ``out`` is
             out.extra.update(kept)
         return out
     out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=nd, at_h_max=False)
