@@ -137,9 +137,8 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOp
                    f"level {level:.4g} (it proved nothing); the constant-delay norms were minimised too")
     sg, nd = nd, _norm_design(system, h_max, nc, opts, dict(kw, small_gain=None))
     # both controllers are certified at h_max first (2 SDPs each where they certify), each certified one descended
-    # from, the better kept; the continuations in h_max run only where neither certified there. The constant-delay
-    # controller's continuation is long where it pays least: gen:5, n_c = 3 (h_max 0.8), 42.85 after 370 SDPs in
-    # 562 s, where the small-gain controller, certified at h_max, gave 32.39 in 235 s (before both were kept)
+    # from, the better kept (own:1, n_c = 1: the small-gain one's, 2.0365 → 1.9788; the constant-delay one's failed);
+    # the continuations in h_max (own:3, n_c = 2: 5 failed steps, 139 s) run only where neither certified there
     out = _from_norm_design(system, plant, r, h_max, d, nc, gamma, opts, cond, count, nd=sg, in_h=False)
     kept = {k: out.extra.get(k) for k in ("norm_design", "dynamics_started_gamma")}
     out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=nd, in_h=False)
@@ -148,11 +147,12 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOp
         if g_sg is not None and (g_cd is None or g_sg <= g_cd):  # the record is of the better one, as ``out`` is
             out.extra.update(kept)
         return out
-    out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=nd, at_h_max=False)
+    # neither: the small-gain controller's continuation first, the constant-delay one's only where it certified nothing
+    # (gen:5, n_c = 3: neither certified at h_max; the small-gain one's continuation gave 32.39 in 235 s before dof4,
+    # the constant-delay one's, run first after it, 42.85 in 562 s, 370 SDPs)
+    out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=sg, at_h_max=False)
     if out.extra.get("dynamics_started_gamma") is None:
-        # the constant-delay norms' controller did not certify: the small-gain one's may
-        # (own:1, n_c = 1: γ 1.9788, the SOF 2.0435)
-        out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=sg, at_h_max=False)
+        out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=nd, at_h_max=False)
     return out
 
 
