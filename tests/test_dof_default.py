@@ -123,7 +123,7 @@ def test_generated_plant_dof_never_worse_than_sof_plumbing(monkeypatch, seed, n,
 def test_small_gain_controller_certified_at_h_max_first(monkeypatch, at_h_max):
     """Where the small-gain objective proved nothing, both norm designs' controllers are certified at h_max
     first; the continuation in h_max (the long part) runs only where neither certified there, the small-gain
-    controller's first. Plumbing: two fixed candidates (the SOF gain embedded), the certification at h_max made
+    controller's first, the constant-delay one's where the first did not win. Plumbing: two fixed candidates (the SOF gain embedded), the certification at h_max made
     to fail for each but ``at_h_max`` ("sg", "cd" or "none"); every γ is the exact verifier's."""
     from jaxdelay.synthesis import _norm_design
 
@@ -160,7 +160,8 @@ def test_small_gain_controller_certified_at_h_max_first(monkeypatch, at_h_max):
         assert continued == [] and g is not None and r.extra["norm_design"]["origin"] == at_h_max
     else:
         assert continued[:1] == [made["sg"]]  # the small-gain controller's continuation first
-        assert len(continued) == (1 if g is not None else 2)
+        won = (r.start or {}).get("chosen") == "norm design (sg)"  # its continuation beat the SOF-started design
+        assert len(continued) == (1 if won else 2)
 
 
 @pytest.mark.slow  # the norm design compiles its objective for the plant's shape: minutes on 2 loaded cores

@@ -147,12 +147,17 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOp
         if g_sg is not None and (g_cd is None or g_sg <= g_cd):  # the record is of the better one, as ``out`` is
             out.extra.update(kept)
         return out
-    # neither: the small-gain controller's continuation first, the constant-delay one's only where it certified nothing
+    # neither: the small-gain controller's continuation first, the constant-delay one's only where it gave nothing
+    # better than the SOF-started design
     # (gen:5, n_c = 3: neither certified at h_max; the small-gain one's continuation gave 32.39 in 235 s before dof4,
     # the constant-delay one's, run first after it, 42.85 in 562 s, 370 SDPs)
-    out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=sg, at_h_max=False)
-    if out.extra.get("dynamics_started_gamma") is None:
-        out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=nd, at_h_max=False)
+    first = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=sg, at_h_max=False)
+    if first is not out:  # it won (a certificate at h_max below the SOF-started design's)
+        return first
+    kept = {k: out.extra.get(k) for k in ("norm_design", "dynamics_started_gamma", "h_continuation")}
+    out = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=nd, at_h_max=False)
+    if out.extra.get("dynamics_started_gamma") is None and kept["dynamics_started_gamma"] is not None:
+        out.extra.update({k: v for k, v in kept.items() if v is not None})  # the record of the one that certified
     return out
 
 
