@@ -148,9 +148,8 @@ def _dynamics_started(system, plant, r, sof, h_max, d, nc, gamma, opts: DesignOp
             out.extra.update(kept)
         return out
     # neither: the small-gain controller's continuation first, the constant-delay one's only where it gave nothing
-    # better than the SOF-started design
-    # (gen:5, n_c = 3: neither certified at h_max; the small-gain one's continuation gave 32.39 in 235 s before dof4,
-    # the constant-delay one's, run first after it, 42.85 in 562 s, 370 SDPs)
+    # better than the SOF-started design (gen:5, n_c = 3: neither certified at h_max; the constant-delay controller,
+    # norm 10.25, certified at none of h_max/2 … /32, 25 SDPs; the small-gain one's continuation gave 42.85)
     first = _from_norm_design(system, plant, out, h_max, d, nc, gamma, opts, cond, count, nd=sg, at_h_max=False)
     if first is not out:  # it won (a certificate at h_max below the SOF-started design's)
         return first
