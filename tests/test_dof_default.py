@@ -159,9 +159,9 @@ def test_small_gain_controller_certified_at_h_max_first(monkeypatch, at_h_max):
     if at_h_max != "none":
         assert continued == [] and g is not None and r.extra["norm_design"]["origin"] == at_h_max
     else:
-        assert continued[:1] == [made["sg"]]  # the small-gain controller's continuation first
-        won = (r.start or {}).get("chosen") == "norm design (sg)"  # its continuation beat the SOF-started design
-        assert len(continued) == (1 if won else 2)
+        assert continued[:1] == [made["sg"]] and continued[1:] in ([], [made["cd"]])  # the small-gain one's first
+        if len(continued) == 1:  # it won: the record is its own
+            assert g is not None and r.extra["norm_design"]["origin"] == "sg"
 
 
 @pytest.mark.slow  # the norm design compiles its objective for the plant's shape: minutes on 2 loaded cores
