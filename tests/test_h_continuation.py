@@ -121,3 +121,40 @@ def test_continue_up_grows_its_step_while_designs_certify(monkeypatch):
     assert 1.25 < run.best.h_max <= 1.3 and hi > 1.3
     assert len(set(hs)) <= _along_h.CONTINUATION_STEPS  # (a failed warm design is redone exploring: two calls)
     assert hs[1] / hs[0] > 1.03  # the second step is larger than the first (2·rtol)
+
+
+def _fake_probe(gamma_of_k):
+    """A _RayProbe whose fixed-gain analysis is ``gamma_of_k`` (None: not certified); records the probed k."""
+    from jaxdelay.synthesis._ray import _RayProbe
+
+    p = _RayProbe.__new__(_RayProbe)
+    p.certs, p.tried, p.probed = {0: types.SimpleNamespace(gamma=gamma_of_k(0))}, {0}, []
+
+    def at(k):
+        if k not in p.tried:
+            p.tried.add(k)
+            p.probed.append(k)
+            g = gamma_of_k(k)
+            if g is not None:
+                p.certs[k] = types.SimpleNamespace(gamma=g)
+        return p.certs.get(k)
+
+    p.at = at
+    return p
+
+
+def test_fine_climb_finds_a_narrow_shallow_valley_the_coarse_one_misses():
+    # Example 1's shape at h_max 1.35: γ falls by < 0.1 % over a quarter decade, ×√10 does not certify
+    valley = lambda k: None if k >= 1 else 0.1001 - 4e-5 * k
+    coarse, fine = _fake_probe(valley), _fake_probe(valley)
+    assert coarse.climb(0) == 0
+    assert fine.climb(0, fine=True) == 0.75
+    assert fine.probed[:3] == [1, 0.5, 0.75] and fine.certs[0.75].gamma < fine.certs[0].gamma
+
+
+def test_fine_climb_goes_down_when_up_does_not_help_and_stops_at_the_step_floor():
+    up_fails = lambda k: 0.2 if k > 0 else 0.1 + 1e-4 * (k + 3) ** 2
+    p = _fake_probe(up_fails)
+    k = p.climb(0, fine=True)
+    assert k == -3 and all(abs(j) % 0.25 == 0 for j in p.probed)
+    assert {0.25, 0.5, 1} <= set(p.probed)  # the finer steps were tried up before going down

@@ -40,7 +40,8 @@ def _ray_search(system, plant, dof, h_max, d, cond, candidates, opts: DesignOpti
 
 
 class _RayProbe:
-    """Fixed-gain analyses of F₀·10^(k/2) for integer k (half-decades along the ray of a start's gain)."""
+    """Fixed-gain analyses of F₀·10^(k/2) for k in half-decades along the ray of a start's gain (integer, or
+    quarters of one in the fine climb)."""
 
     def __init__(self, system, plant, dof, h_max, d, cond, c0, opts: DesignOptions, count):
         self.args = (system, plant, c0.gain(), dof, h_max, d, cond, opts, count)
@@ -72,16 +73,31 @@ class _RayProbe:
     def best(self):
         return min(self.certs, key=lambda k: self.certs[k].gamma)
 
-    def climb(self, b, span=8):
+    def climb(self, b, span=8, fine=False):
         """×√10 steps from probe ``b`` while γ falls by 0.1 % (at most ``span`` half-decades away);
-        returns where it stopped."""
+        returns where it stopped. ``fine``: where a step fails, ×10^¼ and then ×10^⅛ are tried before giving
+        up, and any fall of γ by 0.001 % counts (γ along the ray can have a narrow, shallow valley: Example 1,
+        h_max 1.35, d 0.5, the walked-up gain |F| = 4.4·10⁴: γ 0.100106, ×10^⅛ 0.100064, ×10^¼ 0.100038, ×√10
+        not certified)."""
         for step in (1, -1):
-            k = b
-            while abs(k + step) <= span + 2 * RAY_DECADES:
-                c = self.at(k + step)
-                if c is None or c.gamma >= self.certs[k].gamma * (1 - 1e-3):
+            k, s = b, step
+            while abs(k + s) <= span + 2 * RAY_DECADES:
+                c = self.at(k + s)
+                if c is None or c.gamma >= self.certs[k].gamma * (1 - (1e-5 if fine else 1e-3)):
+                    if fine and abs(s) > 0.25:
+                        s /= 2
+                        continue
                     break
-                k += step
+                k += s
             if k != b:
                 return k  # moving this way helped: no need to try the other
         return b
+
+
+
+def _ray_refine(system, plant, dof, h_max, d, cond, cert, opts: DesignOptions, count):
+    """The certificate of ``cert``'s gain scaled along its ray by the fine climb of :meth:`_RayProbe.climb`
+    (×√10, ×10^¼, ×10^⅛ steps) at h_max, or None where no scaling lowers γ."""
+    probe = _RayProbe(system, plant, dof, h_max, d, cond, cert, opts, count)
+    k = probe.climb(0, span=4, fine=True)
+    return probe.certs[k] if k != 0 else None

@@ -23,7 +23,7 @@ from ._start import search_start
 from ._warm import _within_bound, _into_bound, _warm_T, _warm_certificate
 from ._result import adopt
 from ._probes import _descend_starts
-from ._ray import _ray_search
+from ._ray import _ray_refine, _ray_search
 
 
 
@@ -164,6 +164,11 @@ def _walk_designs_up(system, cert, h0, h_max, d, gamma, opts: DesignOptions, cou
         fails = 0
         rj = _design_sof(system, system, False, nxt, d, gamma if nxt >= h_max else None, sub, count, start_cert=cj)
         cert = rj.certificate if rj.certificate is not None and rj.certificate.gamma < cj.gamma else cj
+        if nxt >= h_max:  # the descent stalls where the LMI wants a larger |F| (see _ray._RayProbe.climb) ...
+            cr = _ray_refine(system, system, False, nxt, d, cond, cert, opts, count)
+            if cr is not None:  # ... and goes on from the scaled gain
+                rr = _design_sof(system, system, False, nxt, d, gamma, sub, count, start_cert=cr)
+                cert = rr.certificate if rr.certificate is not None and rr.certificate.gamma < cr.gamma else cr
         h = nxt
         steps.append((h, cert.gamma))
         if opts.progress:
