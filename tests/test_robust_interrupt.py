@@ -184,14 +184,16 @@ def _interrupt_design_at(tmp_path, marker: str):
     cmd = [sys.executable, "-m", "jaxdelay", "design", "paper:1", "--hmax", "1.21", "--d", "0.5", "--out", str(out)]
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                          env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    seen = []
+    seen, hit = [], False
     for line in p.stderr:
         seen.append(line)
         if marker in line:
+            hit = True
             break
     # poll() reaps a finished child: a signal sent to an exited (zombie) child "succeeds" and is
-    # lost, which is how an earlier harness came to report lost interrupts
-    alive = p.poll() is None
+    # lost, which is how an earlier harness came to report lost interrupts; without the marker stderr
+    # ended (the child is exiting, poll() may still race it): nothing to interrupt
+    alive = hit and p.poll() is None
     if alive:
         os.kill(p.pid, signal.SIGINT)
     rest = p.stderr.read()
