@@ -200,9 +200,11 @@ def _interrupt_design_at(tmp_path, marker: str):
     return p.wait(60), "".join(seen) + rest, alive
 
 
-@pytest.mark.parametrize("marker", ["ray search", "descent from start"])
+# the design's progress lines name the phase: a descent from the ray search's start, later the restart from another
+# start ("[restart from start 3/3: …]" at h_max 1.21); a path without the line skips
+@pytest.mark.parametrize("marker", ["ray search", "restart from start"])
 def test_design_cli_interrupted_writes_nothing(tmp_path, marker):
-    """SIGINT to a running ``jaxdelay design --out``, in the start search and in the descent: exit 130,
+    """SIGINT to a running ``jaxdelay design --out``, in the first descent and in a restart: exit 130,
     one line, no certificate, no temporary file."""
     code, err, alive = _interrupt_design_at(tmp_path, marker)
     if not alive:
