@@ -124,23 +124,24 @@ def test_design_start_certificates_use_the_design_chain(monkeypatch):
 
 
 def test_design_chain_on_conic_data_keeps_an_inaccurate_clarabel_point(monkeypatch):
-    """Clarabel on the conic data says AlmostSolved (optimal_inaccurate): the design chain restates the
-    SDP in cvxpy for Clarabel once more (a different statement can succeed) but runs no SCS, and the
-    first inaccurate point is kept and verified."""
+    """Clarabel on the conic data says AlmostSolved (optimal_inaccurate): the design chain tries the
+    congruence-scaled rows of the same data, then restates the SDP in cvxpy for Clarabel once more (a
+    different statement can succeed) but runs no SCS, and the first inaccurate point is kept and verified."""
     calls = inject_direct(monkeypatch, "AlmostSolved")
     scs = []
     monkeypatch.setattr(_solvers, "_solve_scs", lambda problem, **kw: scs.append(1))
     s, out = fixed_gain(_solvers.DESIGN_CHAIN)
-    assert [a.solver for a in out.attempts] == ["CLARABEL", "CLARABEL"] and len(calls) == 2 and not scs
+    # plain rows, scaled rows, cvxpy statement
+    assert [a.solver for a in out.attempts] == ["CLARABEL"] * 3 and len(calls) == 3 and not scs
     assert out.status == cp.OPTIMAL_INACCURATE
     assert out.cert is not None and verify(s, out.cert).certified
 
 
 def test_design_chain_on_conic_data_falls_back_to_scs_when_clarabel_fails(monkeypatch):
-    """Clarabel fails on the conic data and on the cvxpy statement: SCS (the design chain's
-    SCS_IF_NO_POINT) gets the cvxpy statement, and its point verifies."""
+    """Clarabel fails on the conic data (plain and congruence-scaled rows) and on the cvxpy statement: SCS
+    (the design chain's SCS_IF_NO_POINT) gets the cvxpy statement, and its point verifies."""
     inject_direct(monkeypatch, "NumericalError")
     s, out = fixed_gain(_solvers.DESIGN_CHAIN)
-    assert [a.solver for a in out.attempts] == ["CLARABEL", "CLARABEL", "SCS"]
-    assert out.attempts[0].status == out.attempts[1].status == "solver_error"
+    assert [a.solver for a in out.attempts] == ["CLARABEL", "CLARABEL", "CLARABEL", "SCS"]
+    assert out.attempts[0].status == out.attempts[1].status == out.attempts[2].status == "solver_error"
     assert out.cert is not None and verify(s, out.cert).certified
