@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from make_own_plants import cases_toml, certify, h_stab, to_toml  # noqa: E402
+from make_own_plants import accept, cases_toml  # noqa: E402
 
 SEED = 2929
 SHAPES = [(2, 1, 1, None), (3, 2, 1, 0.3), (4, 3, 2, None), (5, 1, 2, None), (6, 2, 2, None),
@@ -65,8 +65,6 @@ def gain_set(F0, p, rng):
 def main():
     import jax
     jax.config.update("jax_enable_x64", True)
-    import tomllib
-    from jaxdelay._system import from_dict
 
     rng = np.random.default_rng(SEED)
     OUT.mkdir(parents=True, exist_ok=True)
@@ -74,23 +72,14 @@ def main():
     for k, (n, nv, p, d) in enumerate(SHAPES, start=1):
         for attempt in range(100):
             common, verts, F0 = draw(rng, n, nv, p)
-            if any(np.linalg.eigvals(v["A"]).real.max() <= 0.05 for v in verts):
-                continue
             gains = gain_set(F0, p, np.random.default_rng(SEED + 100 * k + attempt))
-            name = f"gen:{k}"
             desc = (f"DOF-vs-SOF plant {k} (tools/make_dof_plants.py, seed {SEED}, draw {attempt}): n = {n}, "
                     f"{nv} open-loop unstable vert{'ices' if nv > 1 else 'ex'}, one input, {p} of {n} states' "
                     f"combinations measured")
-            text = to_toml(name, desc, common, verts)
-            system = from_dict(tomllib.loads(text), source=name)
-            hs = h_stab(system, gains, H_CAP)
-            print(f"  gen:{k} draw {attempt}: h_stab ≈ {hs:.3g}", file=sys.stderr, flush=True)
-            if hs < 0.05:
+            kept = accept(f"gen:{k}", desc, common, verts, gains, d, H_CAP, f"gen:{k} draw {attempt}")
+            if kept is None:
                 continue
-            h = float(f"{0.4 * hs:.2g}")
-            F = certify(system, h, d, gains)
-            if F is None:
-                continue
+            text, hs, h, F = kept
             (OUT / f"gen{k}.toml").write_text(text)
             cases.append((k, h, d, hs))
             print(f"gen:{k}: n={n} vertices={nv} p={p} draw {attempt}: h_stab ≈ {hs:.3g}, h_max {h}, d {d}, "

@@ -79,6 +79,26 @@ def cases_toml(header, prefix, cases, cap):
     return "\n".join(rows) + "\n"
 
 
+def accept(name, desc, common, verts, gains, d, cap, label):
+    """A draw through conditions 1–3 of the module docstring (shared with tools/make_dof_plants.py): every vertex
+    unstable, h_stab (capped at ``cap``) ≥ 0.05 from ``gains``, a certified gain at h_max = 0.4·h_stab (2 digits).
+    Returns (TOML text, h_stab, h_max, F), or None where the draw is rejected; ``label`` starts the progress line."""
+    from jaxdelay._system import from_dict
+    import tomllib
+
+    if any(np.linalg.eigvals(v["A"]).real.max() <= 0.05 for v in verts):
+        return None
+    text = to_toml(name, desc, common, verts)
+    system = from_dict(tomllib.loads(text), source=name)
+    hs = h_stab(system, gains, cap)
+    print(f"  {label}: h_stab ≈ {hs:.3g}", file=sys.stderr, flush=True)
+    if hs < 0.05:
+        return None
+    h = float(f"{0.4 * hs:.2g}")
+    F = certify(system, h, d, gains)
+    return None if F is None else (text, hs, h, F)
+
+
 def gain_set(p, rng):
     """Scalar gains on a log grid of both signs (p = 1), else 400 random directions × magnitudes."""
     if p == 1:
@@ -101,8 +121,6 @@ def certify(system, h, d, gains):
 def main():
     import jax
     jax.config.update("jax_enable_x64", True)
-    from jaxdelay._system import from_dict
-    import tomllib
 
     rng = np.random.default_rng(SEED)
     OUT.mkdir(parents=True, exist_ok=True)
@@ -111,21 +129,12 @@ def main():
         gains = gain_set(p, np.random.default_rng(SEED + k))
         for attempt in range(200):
             common, verts = draw(rng, n, nv, p)
-            if any(np.linalg.eigvals(v["A"]).real.max() <= 0.05 for v in verts):
-                continue
-            name = f"own:{k}"
             desc = (f"own plant {k} (tools/make_own_plants.py, seed {SEED}, draw {attempt}): n = {n}, "
                     f"{nv} open-loop unstable vertices, one input, {p} measured output{'s' if p > 1 else ''}")
-            text = to_toml(name, desc, common, verts)
-            system = from_dict(tomllib.loads(text), source=name)
-            hs = h_stab(system, gains)
-            print(f"  draw {attempt}: h_stab ≈ {hs:.3g}", file=sys.stderr, flush=True)
-            if hs < 0.05:
+            kept = accept(f"own:{k}", desc, common, verts, gains, d, H_CAP, f"draw {attempt}")
+            if kept is None:
                 continue
-            h = float(f"{0.4 * hs:.2g}")
-            F = certify(system, h, d, gains)
-            if F is None:
-                continue
+            text, hs, h, F = kept
             (OUT / f"plant{k}.toml").write_text(text)
             cases.append((k, h, d, hs, F))
             print(f"own:{k}: n={n} vertices={nv} p={p} draw {attempt}: h_stab ≈ {hs:.3g}, h_max {h}, d {d}, certified F = {np.ravel(F)}",
