@@ -244,6 +244,14 @@ def _smax_at(A, B, C, D, w: float) -> float:
     return float(np.linalg.svd(G, compute_uv=False)[0])
 
 
+def _smax_many(A, B, C, D, ws) -> list:
+    """[:func:`_smax_at` at each of ``ws``] in one stacked solve and SVD (the same LAPACK calls per frequency, so
+    the same values to the bit; ~2.3 × faster at six frequencies, n = 8, where NumPy's call overhead dominates)."""
+    ws = np.asarray(ws, float)
+    G = C @ np.linalg.solve(1j * ws[:, None, None] * np.eye(A.shape[0]) - A, B) + D
+    return [float(v) for v in np.linalg.svd(G, compute_uv=False)[:, 0]]
+
+
 def hinf_delay_free(A, B, C, D, rtol: float = 1e-9, max_iter: int = 40):
     """(‖G‖∞, peak frequency) of the delay-free system (A, B, C, D); (inf, NaN) unless A is Hurwitz.
 
@@ -273,7 +281,7 @@ def _level_set_norm(A, B, C, D, rtol, max_iter):
         return math.inf, math.nan
     damp = np.abs(lam.imag) / np.maximum(np.abs(lam), 1e-300)
     cand = [0.0, float(abs(lam[int(np.argmax(damp))].imag))]
-    vals = [_smax_at(A, B, C, D, w) for w in cand]
+    vals = _smax_many(A, B, C, D, cand)
     if not np.all(np.isfinite(vals)):
         return math.inf, math.nan
     i = int(np.argmax(vals))
@@ -298,7 +306,7 @@ def _level_set_norm(A, B, C, D, rtol, max_iter):
         if len(im) < 2:
             break
         mids = 0.5 * (im[:-1] + im[1:])
-        v = [_smax_at(A, B, C, D, w) for w in mids]
+        v = _smax_many(A, B, C, D, mids)
         if not np.all(np.isfinite(v)):
             return math.inf, math.nan
         j = int(np.argmax(v))
@@ -463,17 +471,24 @@ class _Objective:
 
     def __call__(self, x):
         """(f, ∇f) at x (the gradient of the active vertex and delay); (inf, NaN) where unstable."""
+        f, grad = self.lazy(x)
+        if not math.isfinite(f):
+            return math.inf, np.full(np.shape(x), np.nan)
+        g = grad()
+        return (f, g) if np.all(np.isfinite(g)) else (math.inf, np.full(np.shape(x), np.nan))
+
+    def lazy(self, x):
+        """(f, a function of no argument giving ∇f at x): the gradient only where it is asked for. The line search
+        (:func:`_wolfe`) needs none at a trial point that fails the sufficient decrease, ~40 % of the trials of
+        Example 3's norm design (n_c = 4; one JAX call each). f is inf where unstable (the function then gives NaN)."""
         self.count += 1
         x = np.asarray(x, float)
         g, w = self._norms(x)
         i, k = np.unravel_index(int(np.argmax(g)), g.shape)
         f = float(g[i, k])
         if not math.isfinite(f):
-            return math.inf, np.full(x.shape, np.nan)
-        grad = np.asarray(self._grad(x, self.alpha[i], self.delays[k], w[i, k], self.margin, self.gh), float)
-        if not np.all(np.isfinite(grad)):
-            return math.inf, np.full(x.shape, np.nan)
-        return f, grad
+            return math.inf, lambda: np.full(x.shape, np.nan)
+        return f, lambda: np.asarray(self._grad(x, self.alpha[i], self.delays[k], w[i, k], self.margin, self.gh), float)
 
     def _norms(self, x):
         """The norm of every (vertex, delay) loop and its peak frequency, (loops, delays) each. The small-gain
@@ -557,6 +572,10 @@ class _InTheta:
         f, g = self.obj(self.lift(x))
         return (f, np.full(np.shape(x), np.nan)) if not math.isfinite(f) else (f, self._back(g))
 
+    def lazy(self, x):
+        f, grad = self.obj.lazy(self.lift(x))
+        return f, lambda: self._back(grad())
+
     def bundle(self, x, delta: float):
         G = self.obj.bundle(self.lift(x), delta)
         return self._back(G) if len(G) else np.zeros((0, np.size(x)))
@@ -584,11 +603,19 @@ def _wolfe(fun, x, f0, g0, d, c1=1e-4, c2=0.9, max_steps=30):
     s = float(g0 @ d)
     if not s < 0:
         return None
+    lazy = getattr(fun, "lazy", None)  # (f, gradient function): no gradient at a trial that fails (see _Objective)
     lo, hi, t = 0.0, math.inf, 1.0
     best = None
     for _ in range(max_steps):
         xt = x + t * d
-        ft, gt = fun(xt)
+        if lazy is None:
+            ft, gt = fun(xt)
+        else:
+            ft, grad = lazy(xt)
+            if math.isfinite(ft) and not ft > f0 + c1 * t * s:
+                gt = grad()
+                if not np.all(np.isfinite(gt)):
+                    ft = math.inf  # as fun(xt) says: a non-finite gradient counts as an unstable point
         if not math.isfinite(ft) or ft > f0 + c1 * t * s:
             hi = t
         else:
@@ -726,17 +753,39 @@ def observer_controller(system: System, rho: float = 1.0, sigma: float = 1.0):
     State feedback K = −R⁻¹B_u'X and observer gain L = Y C_y'V⁻¹ from the two Riccati equations
     (scipy.linalg.solve_continuous_are) with Q = C_z'C_z + 10⁻³I, R = D_u'D_u + ρI,
     W = B_w B_w' + 10⁻³I, V = σI. None when a Riccati equation has no stabilising solution."""
+    K, L = _lqr_gain(system, rho), _kalman_gain(system, sigma)
+    if K is None or L is None:
+        return None
     A0 = _mean(system, "A") + _mean(system, "Ah")
-    Bu, Bw, Cz, Du, Cy = (_mean(system, k) for k in ("Bu", "Bw", "Cz", "Du", "Cy"))
+    return A0 + _mean(system, "Bu") @ K - L @ _mean(system, "Cy"), L, K
+
+
+# The two Riccati equations of observer_controller, each of one weight: the 16 LQG weightings of the starts need 4 of
+# each, not 16 (scipy's solver took ~15 ms an equation on this machine, 0.5 s of Example 3's starts)
+
+
+def _lqr_gain(system: System, rho: float):
+    """K = −R⁻¹B_u'X of :func:`observer_controller` (None when its Riccati equation has no stabilising solution)."""
+    A0 = _mean(system, "A") + _mean(system, "Ah")
+    Bu, Cz, Du = (_mean(system, k) for k in ("Bu", "Cz", "Du"))
     n = A0.shape[0]
     try:
         X = sla.solve_continuous_are(A0, Bu, Cz.T @ Cz + 1e-3 * np.eye(n), Du.T @ Du + rho * np.eye(Bu.shape[1]))
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    return -np.linalg.solve(Du.T @ Du + rho * np.eye(Bu.shape[1]), Bu.T @ X)
+
+
+def _kalman_gain(system: System, sigma: float):
+    """L = Y C_y'V⁻¹ of :func:`observer_controller` (None when its Riccati equation has no stabilising solution)."""
+    A0 = _mean(system, "A") + _mean(system, "Ah")
+    Bw, Cy = _mean(system, "Bw"), _mean(system, "Cy")
+    n = A0.shape[0]
+    try:
         Y = sla.solve_continuous_are(A0.T, Cy.T, Bw @ Bw.T + 1e-3 * np.eye(n), sigma * np.eye(Cy.shape[0]))
     except (ValueError, np.linalg.LinAlgError):
         return None
-    K = -np.linalg.solve(Du.T @ Du + rho * np.eye(Bu.shape[1]), Bu.T @ X)
-    L = Y @ Cy.T / sigma
-    return A0 + Bu @ K - L @ Cy, L, K
+    return Y @ Cy.T / sigma
 
 
 def resize_controller(Ac, Bc, Cc, nc: int):
@@ -788,8 +837,12 @@ def starting_controllers(system: System, nc: int, static_gains=(), *, seed: int 
         F = np.asarray(F, float)
         scale = 0.1 * max(1.0, float(np.abs(F).max()))
         out.append((f"static gain {i + 1} embedded", embed_static(F, nc, spread=scale * 1e-2, rng=rng)))
+    Ks = {r: _lqr_gain(system, r) for r in dict.fromkeys(r for r, _ in LQG_WEIGHTS)}
+    Ls = {q: _kalman_gain(system, q) for q in dict.fromkeys(q for _, q in LQG_WEIGHTS)}
+    A0, Bu, Cy = _mean(system, "A") + _mean(system, "Ah"), _mean(system, "Bu"), _mean(system, "Cy")
     for rho, sigma in LQG_WEIGHTS:
-        k = observer_controller(system, rho, sigma)
+        K, L = Ks[rho], Ls[sigma]
+        k = None if K is None or L is None else (A0 + Bu @ K - L @ Cy, L, K)  # observer_controller(system, rho, sigma)
         k = None if k is None else resize_controller(*k, nc)
         if k is not None:
             out.append((f"observer-based (LQG, ρ={rho:g}, σ={sigma:g})", dof_to_Fbar(*k, np.zeros((m, p)))))
