@@ -244,35 +244,6 @@ def test_small_gain_proved_reads_the_first_level():
     assert not result([]).small_gain_proved  # the constant-delay objective
 
 
-def test_small_gain_systems_and_gradient_in_numpy():
-    """The NumPy small-gain systems against the JAX ones (:func:`_sg_loops`), and their gradient of σ_max at a fixed
-    frequency against central differences of σ_max of the JAX systems (two vertices, an augmented plant)."""
-    from jaxdelay import augment
-    from jaxdelay.synthesis._norm_design import _Objective, _smax_at
-
-    plant = augment(make_system(vertices=[{"A": [[0.0, 1.0], [-2.0, -0.3]]}, {"A": [[0.0, 1.0], [-1.0, -0.5]]}],
-                                Ah=[[0.0, 0.0], [0.2, 0.1]], Bu=[[0.0], [1.0]], Bw=[[0.0, 0.1], [1.0, 0.0]],
-                                Cy=[[1.0, 0.0]], Cz=[[1.0, 0.0], [0.0, 0.3]], Du=[[0.0], [0.1]], Dyw=[[0.0, 0.05]],
-                                name="two vertices"), 1)
-    obj = _Objective(plant, 0.4, 1, 5, margin=0.1, robust=True)
-    obj.gh = 0.8
-    assert obj._np is not None
-    rng = np.random.default_rng(3)
-    x = np.concatenate([0.5 * rng.standard_normal(obj.size), 0.3 * rng.standard_normal(obj.n)])
-    for a, b in zip(obj._np.systems(x, obj.gh), obj._sg_loops(x, obj.gh)):
-        np.testing.assert_allclose(a, np.asarray(b), rtol=1e-12, atol=1e-12)
-
-    def sigma(xx, i, w):
-        A, B, C, D = (np.asarray(v)[i] for v in obj._sg_loops(xx, obj.gh))
-        return _smax_at(A + obj.margin * np.eye(A.shape[0]), B, C, D, w)
-
-    eps = 1e-6
-    for i in range(2):
-        for w in (0.0, 1.3):
-            fd = [(sigma(x + eps * e, i, w) - sigma(x - eps * e, i, w)) / (2 * eps) for e in np.eye(x.size)]
-            np.testing.assert_allclose(obj._np.gradient(x, i, w, obj.margin, obj.gh), fd, rtol=1e-5, atol=1e-7)
-
-
 def test_line_search_skips_the_gradient_where_the_decrease_fails():
     """A function with ``lazy`` gets the same BFGS run as without it, with fewer gradients evaluated."""
     calls = {"grad": 0}

@@ -42,7 +42,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import scipy.linalg as sla
 
-from .._system import LOOP_NAMES, System, augment, dof_to_Fbar
+from .._system import System, augment, dof_to_Fbar
 from ..types import Controller, SolveCount
 
 N_DELAYS = 9          # delays in the objective's grid (endpoints included)
@@ -239,69 +239,6 @@ def _sg_loops(plant: System, g: _Grids, x, gh):
     """The small-gain systems (A, B, C, D) of every vertex (delay-free: their A_h is zero)."""
     cl = _objective_loops(plant, x, g.alpha, gh, True)
     return cl.A, cl.B, cl.C, cl.D
-
-
-class _SmallGainNumpy:
-    """The small-gain objective's systems (:func:`_small_gain` of the frozen loops) and the gradient of σ_max at a
-    frequency, in NumPy: per evaluation two JAX calls (~0.5 ms each, of ~3 ms) became a few small products, the
-    gradient by the chain rule through the closed loop (affine in F̄) and the scaling τ instead of ``jax.grad``.
-    For plants without delays in the loop (C_yh, B_uh: their loops take the JAX path)."""
-
-    def __init__(self, plant: System, alpha):
-        from .._system import make_vertex
-
-        alpha = np.asarray(alpha, float)
-        mats = {k: np.einsum("pn,nij->pij", alpha, np.asarray(getattr(plant, k), float)) for k in plant.names()}
-        self.vertices = [make_vertex(**{k: M[i] for k, M in mats.items()}) for i in range(alpha.shape[0])]
-        self.mp, self.shape = plant.m * plant.p, (plant.m, plant.p)
-
-    def _parts(self, v, x):
-        from .._system import closed_loop
-
-        F = x[: self.mp].reshape(self.shape)
-        return closed_loop(v, F), np.exp(x[self.mp:])
-
-    def systems(self, x, gh):
-        """(A, B, C, D) of every vertex, stacked, as :func:`_sg_loops` gives them."""
-        with np.errstate(all="ignore"):
-            return tuple(np.concatenate(z) for z in zip(*(self._one(*self._parts(v, x), gh) for v in self.vertices)))
-
-    def gradient(self, x, i: int, w: float, margin: float, gh: float):
-        """∇ₓ σ_max(G_i(jw)) of vertex ``i``'s small-gain system shifted by ``margin`` (the envelope gradient of the
-        active term, as ``jax.grad`` of :func:`_active` gives it)."""
-        with np.errstate(all="ignore"):  # a far trial point's overflow gives NaN, as jax.grad does: an unstable point
-            return self._gradient(x, i, w, margin, gh)
-
-    def _gradient(self, x, i, w, margin, gh):
-        v = self.vertices[i]
-        cl, t = self._parts(v, x)
-        A, B, C, D = (z[0] for z in self._one(cl, t, gh))
-        n, nw, nz = A.shape[0], cl.B.shape[1], cl.C.shape[0]
-        X = np.linalg.inv(1j * w * np.eye(n) - (A + margin * np.eye(n)))
-        U, _, Vh = np.linalg.svd(C @ X @ B + D)
-        u, vv = U[:, 0], Vh[0].conj()
-        a, bh = X @ (B @ vv), (u.conj() @ C) @ X
-        gA_s, gB_s = np.real(np.outer(bh, a)), np.real(np.outer(bh, vv))
-        gC_s, gD_s = np.real(np.outer(u.conj(), a)), np.real(np.outer(u.conj(), vv))
-        GB1, GB2, GC1, GC2 = gB_s[:, :nw], gB_s[:, nw:], gC_s[:nz], gC_s[nz:]
-        GD11, GD21, GD22 = gD_s[:nz, :nw], gD_s[nz:, :nw], gD_s[nz:, nw:]
-        tc, tr = t[:, None], t[None, :]
-        gA = gA_s + gh * tc * GC2
-        gB, gC, gD = GB1 + gh * tc * GD21, GC1, GD11
-        M = cl.A + cl.Ah
-        gt = ((GB2 * cl.Ah).sum(0) / t ** 2 + gh * (GC2 * M).sum(1) + gh * (GD21 * cl.B).sum(1)
-              - gh * (GD22 * cl.Ah / tr).sum(1) + gh * (GD22 * tc * cl.Ah).sum(0) / t ** 2)
-        gF = v.Bu.T @ gA @ v.Cy.T + v.Bu.T @ gB @ v.Dyw.T + v.Du.T @ gC @ v.Cy.T + v.Du.T @ gD @ v.Dyw.T
-        return np.concatenate([gF.ravel(), gt * t])
-
-    @staticmethod
-    def _one(cl, t, gh):
-        M = cl.A + cl.Ah
-        tc = t[:, None]
-        B = np.concatenate([cl.B, -cl.Ah / t[None, :]], axis=-1)
-        C = np.concatenate([cl.C, gh * tc * M], axis=-2)
-        D = np.block([[cl.D, np.zeros((cl.D.shape[0], M.shape[0]))], [gh * tc * cl.B, -gh * tc * cl.Ah / t[None, :]]])
-        return (M[None], B[None], C[None], D[None])
 
 
 def _smax_at(A, B, C, D, w: float) -> float:
@@ -506,9 +443,6 @@ class _Objective:
         self.shape, self.count = (plant.m, plant.p), 0
         self.size, self.n = plant.m * plant.p, plant.n
         self.h_max = float(h_max)
-        # the small-gain systems and gradients in NumPy (see _SmallGainNumpy), where the plant has no loop delays
-        loop_delays = any(getattr(plant, k, None) is not None for k in LOOP_NAMES)
-        self._np = _SmallGainNumpy(plant, self.alpha) if self.robust and not loop_delays else None
 
     def _call(self, name: str, *args, **static):
         """The compiled function ``name`` at these arguments, resolved on its first call (see :func:`_compiled`)."""
@@ -556,8 +490,6 @@ class _Objective:
         f = float(g[i, k])
         if not math.isfinite(f):
             return math.inf, lambda: np.full(x.shape, np.nan)
-        if self._np is not None:
-            return f, lambda: self._np.gradient(x, int(i), float(w[i, k]), self.margin, self.gh)
         return f, lambda: np.asarray(self._grad(x, self.alpha[i], self.delays[k], w[i, k], self.margin, self.gh), float)
 
     def _norms(self, x):
@@ -566,8 +498,7 @@ class _Objective:
         the margin), the constant-delay loops' by the frequency search of :func:`_values`."""
         if not self.robust:
             return tuple(np.asarray(v, float) for v in self._values(x, self.margin, self.gh))
-        sg = self._sg_loops(x, self.gh) if self._np is None else self._np.systems(x, self.gh)
-        A, B, C, D = (np.asarray(v, float) for v in sg)
+        A, B, C, D = (np.asarray(v, float) for v in self._sg_loops(x, self.gh))
         out = [hinf_delay_free(a + self.margin * np.eye(a.shape[0]), b, c, e) for a, b, c, e in zip(A, B, C, D)]
         g = np.array([[v] for v, _ in out], float)
         w = np.array([[self._w_inf if math.isinf(f) else f] for _, f in out], float)
