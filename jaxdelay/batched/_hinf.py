@@ -13,11 +13,13 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._common import (batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype, float_dtype,
                       frequency_grid, local_maxima)
-from ._roots import DEFAULT_NEWTON, _rightmost
+from ._roots import DEFAULT_NEWTON, _concrete, _padded, _rightmost
 from ._linalg import sigma_max as largest_sv, solve as small_solve
+from . import lapack
 
 GRID = 160         # logarithmic grid points
 DECADES = (-3.0, 2.0)
@@ -25,6 +27,10 @@ CANDIDATES = 3     # local maxima refined
 ROUNDS = 10        # zoom rounds per candidate
 ZOOM = 9           # points per zoom round (bracket shrinks by (ZOOM+1)/2 per round)
 ROOTS = 6          # rightmost roots whose frequencies join the grid
+REFINE_MIN_N = 6   # from this n (outside jit) the zoom is replaced by a secant search on dσ/dω (the solves dominate)
+SECANT = 8         # secant (Illinois) steps per candidate of that search
+HARMLESS = 0.5     # an unsettled candidate this far below a settled peak on the grid is left out
+SECANT_TOL = 1e-8  # its last step relative to ω: converged (the value is then right to ~(1e-8 ω/width)²)
 
 
 def sigma_max(A, Ah, B, C, D, h, w):
@@ -91,6 +97,134 @@ def _hinf_batched(A, Ah, B, C, D, h, roots, grid, candidates, rounds, zoom):
     return g.reshape(batch), a.reshape(batch), w.reshape(batch)
 
 
+def _top_pair(H):
+    """Largest singular value σ of a stack H (k, r, q) and unit vectors u (k, r), v (k, q) with H v = σ u."""
+    r, q = H.shape[-2:]
+    if q == 1 or r == 1:
+        h = H[..., 0] if q == 1 else jnp.conj(H[..., 0, :])
+        sig = jnp.sqrt(jnp.sum(h.real ** 2 + h.imag ** 2, axis=-1))
+        unit = h / jnp.where(sig > 0, sig, 1.0)[..., None]
+        one = jnp.ones(H.shape[:-2] + (1,), H.dtype)
+        return (unit, sig, one) if q == 1 else (one, sig, unit)
+    lam, V = lapack.call(jnp.linalg.eigh, jnp.conj(jnp.swapaxes(H, -1, -2)) @ H)
+    v = V[..., :, -1]
+    sig = jnp.sqrt(jnp.maximum(lam[..., -1], 0.0))
+    u = jnp.einsum("krq,kq->kr", H, v) / jnp.where(sig > 0, sig, 1.0)[..., None]
+    return u, sig, v
+
+
+def _slope(A, Ah, B, C, D, h, w):
+    """σ_max and dσ_max/dω at real frequencies w (k,), one system (no derivative in the data).
+
+    dσ/dω = Re(uᴴ H′ v) for the top singular pair (u, v) of H = C M⁻¹ B + D, with
+    H′ = −C M⁻¹ M′ M⁻¹ B and M′ = ∂M/∂ω = j (I + h A_h e^{−jωh}). With X = M⁻¹ B and Y = M⁻ᴴ Cᴴ,
+    uᴴ H′ v = −(Y u)ᴴ M′ (X v): M and Mᴴ are solved in one stacked call, independent of each other.
+    """
+    cdt = complex_dtype(A.dtype)
+    n, q, r = A.shape[-1], B.shape[-1], C.shape[-2]
+    k = w.shape[0]
+    s = (1j * w).astype(cdt)
+    I = jnp.eye(n, dtype=cdt)
+    Ahe = Ah.astype(cdt) * jnp.exp(-s * h)[:, None, None]
+    M = s[:, None, None] * I - A.astype(cdt) - Ahe
+    Mp = 1j * (I + h * Ahe)
+    m = max(q, r)
+    pad = lambda R: jnp.broadcast_to(jnp.pad(R, ((0, 0), (0, m - R.shape[-1]))), (k, n, m))
+    rhs = jnp.concatenate([pad(B.astype(cdt)), pad(jnp.conj(C.astype(cdt)).T)])
+    Z = small_solve(jnp.concatenate([M, jnp.conj(jnp.swapaxes(M, -1, -2))]), rhs)
+    X, Y = Z[:k, :, :q], Z[k:, :, :r]
+    u, sig, v = _top_pair(C.astype(cdt) @ X + D.astype(cdt))
+    yu, xv = jnp.einsum("kir,kr->ki", Y, u), jnp.einsum("kiq,kq->ki", X, v)
+    return sig, -jnp.einsum("ki,kij,kj->k", jnp.conj(yu), Mp, xv).real
+
+
+def _refine(f, w, idx, v0):
+    """Peaks bracketed by the grid points around w[idx] (c,), refined by a secant search on dσ/dω.
+
+    ``f(x) -> (σ, dσ/dω)`` at frequencies x (k,). The three grid points w[idx − 1], w[idx], w[idx + 1]
+    (σ at w[idx] is the largest) give the bracket: [w[idx], w[idx + 1]] where σ rises at w[idx] and
+    falls at w[idx + 1], [w[idx − 1], w[idx]] where it rises at w[idx − 1] and falls at w[idx], so the
+    search cannot leave the peak's interval. At ω = 0 (where dσ/dω = 0 by symmetry) the left point is
+    10⁻³ w[1]: σ falling there means the peak is at ω = 0. The search is regula falsi with the Illinois
+    rule on φ′ = −σ′/σ³, the derivative of σ⁻²: near a resonance σ⁻² ≈ |jω − s_r|²/|R|² is
+    quadratic, so φ′ is nearly linear across the bracket even when the peak is much narrower than the
+    grid step (σ′ itself is not, and stalls regula falsi). Returns the best (ω, σ) seen per candidate
+    and whether its search settled (a bracket, and a last step ≤ ``SECANT_TOL`` ω); candidates at
+    the grid's top end, without a sign bracket or not settled are not, nor any non-finite value.
+    """
+    G = w.shape[0]
+    at0, top = idx == 0, idx == G - 1
+    i = jnp.clip(idx, 1, G - 2)
+    eps = 1e-3 * w[1]
+    pl = jnp.where(at0, eps, w[i - 1])
+    pm = jnp.where(at0, eps, w[i])
+    pr = jnp.where(at0, w[1], w[i + 1])
+    c = idx.shape[0]
+    sv, dv = f(jnp.concatenate([pl, pm, pr]))
+    g = -dv / sv ** 3
+    gl, gm, gr = g[:c], g[c:2 * c], g[2 * c:]
+    right = gm <= 0                                  # σ rises at the middle point: the peak is right of it
+    a, b = jnp.where(right, pm, pl), jnp.where(right, pr, pm)
+    ga, gb = jnp.where(right, gm, gl), jnp.where(right, gr, gm)
+    skip = v0 <= -1.0                                # not a local maximum (fewer than ``candidates``)
+    at_zero = at0 & (gm > 0)                         # σ falls from ω = 0: the peak is σ(0)
+    bracket = (ga < 0) & (gb > 0) & jnp.isfinite(ga) & jnp.isfinite(gb)
+    live = bracket & ~skip & ~at_zero & ~top
+    w0 = jnp.where(at0, 0.0, w[idx])
+
+    def step(carry, _):
+        a, ga, b, gb, side, x, bw, bv, moved = carry
+        xn = b - gb * (b - a) / (gb - ga)
+        xn = jnp.where(jnp.isfinite(xn) & (xn >= a) & (xn <= b), xn, 0.5 * (a + b))
+        xn = jnp.where(live, xn, x)
+        sn, dn = f(xn)
+        gn = -dn / sn ** 3
+        up = gn > 0
+        a2, ga2 = jnp.where(up, a, xn), jnp.where(up, jnp.where(side > 0, 0.5 * ga, ga), gn)
+        b2, gb2 = jnp.where(up, xn, b), jnp.where(up, gn, jnp.where(side < 0, 0.5 * gb, gb))
+        better = live & (sn > bv)
+        return (a2, ga2, b2, gb2, jnp.where(up, 1, -1).astype(side.dtype), xn, jnp.where(better, xn, bw), jnp.where(better, sn, bv),
+                jnp.abs(xn - x)), jnp.isfinite(gn)
+
+    init = (a, ga, b, gb, jnp.zeros(c, jnp.int32), w0, w0, v0, jnp.full(c, jnp.inf, w.dtype))
+    (a, ga, b, gb, _, x, bw, bv, moved), fin = jax.lax.scan(step, init, None, length=SECANT)
+    settled = (moved <= SECANT_TOL * x) | (b - a <= SECANT_TOL * x)
+    ok = skip | at_zero | (live & settled & jnp.all(fin, axis=0) & jnp.isfinite(bv))
+    return bw, bv, ok
+
+
+def _peak_refined(A, Ah, B, C, D, h, roots, grid, candidates):
+    """:func:`_peak_one` with the zoom replaced by :func:`_refine`; also whether every search settled."""
+    fdt = A.dtype
+    alpha = roots.real[0]
+    sg = jax.lax.stop_gradient
+    A_, Ah_, B_, C_, D_, h_ = (sg(x) for x in (A, Ah, B, C, D, h))
+    scale = 1.0 + jnp.linalg.norm(A_) + jnp.linalg.norm(Ah_)
+    w = frequency_grid(scale * jnp.logspace(DECADES[0], DECADES[1], grid, dtype=fdt), jnp.abs(sg(roots).imag))
+    vals = sigma_max(A_, Ah_, B_, C_, D_, h_, w)
+    finite = jnp.all(jnp.isfinite(vals))
+    vals = jnp.where(jnp.isfinite(vals), vals, -1.0)
+    v0, idx = jax.lax.top_k(jnp.where(local_maxima(vals), vals, -2.0), candidates)
+    bw, bv, ok = _refine(lambda x: _slope(A_, Ah_, B_, C_, D_, h_, x), w, idx, v0)
+    # an unsettled candidate at most half as high on the grid as a settled peak cannot decide the norm
+    # (high-frequency ripple around σ(D), where the derivative's sign is rounding)
+    ok = ok | (v0 <= HARMLESS * jnp.max(jnp.where(ok, bv, -jnp.inf)))
+    w_star = sg(bw[jnp.argmax(bv)])
+    peak = sigma_max(A, Ah, B, C, D, h, w_star[None])[0]
+    peak = jnp.maximum(peak, largest_sv(D.astype(complex_dtype(fdt))[None])[0])     # ω → ∞: σ_max(D)
+    stable = alpha < 0
+    return jnp.where(stable, peak, jnp.inf), alpha, w_star, jnp.isfinite(alpha) & (~stable | (finite & jnp.all(ok)))
+
+
+@partial(jax.jit, static_argnames=("grid", "candidates"))
+def _refined_batched(A, Ah, B, C, D, h, roots, grid, candidates):
+    """Flat batch → norm, abscissa, peak frequency and settled (B,) of :func:`_peak_refined`."""
+    n = A.shape[-1]
+    per_item = 16 * (grid + roots.shape[-1] + 1) * n * (n + B.shape[-1]) * 4
+    one = lambda *x: _peak_refined(*x, grid, candidates)
+    return chunked_map(one, (A, Ah, B, C, D, h, roots), chunk_size(per_item))
+
+
 def _prepare(A, Ah, B, C, D, h):
     dt = float_dtype(A, Ah, B, C, D, h)
     batch = batch_shape((A, 2), (Ah, 2), (B, 2), (C, 2), (D, 2), (h, 0))
@@ -141,5 +275,27 @@ def hinf_norm(A, Ah, B, C, D, h, *, grid: int = GRID, candidates: int = CANDIDAT
     A, Ah, B, C, D, h = _prepare(A, Ah, B, C, D, h)
     # only the rightmost root decides (stability); the others place grid points, so depth 1
     roots = jax.lax.stop_gradient(_rightmost(A, Ah, h, ROOTS, None if N is None else int(N), DEFAULT_NEWTON, 1)[0])
-    g, a, w = _hinf_batched(A, Ah, B, C, D, h, roots, int(grid), int(candidates), int(rounds), int(zoom))
+    knobs = (int(grid), int(candidates), int(rounds), int(zoom))
+    traced = any(isinstance(x, jax.core.Tracer) for x in (A, Ah, B, C, D, h, roots))
+    if traced or A.shape[-1] < REFINE_MIN_N or A.size == 0:
+        g, a, w = _hinf_batched(A, Ah, B, C, D, h, roots, *knobs)
+    else:
+        g, a, w = _searched(A, Ah, B, C, D, h, roots, knobs)
     return (g, a, w) if return_details else g
+
+
+def _searched(A, Ah, B, C, D, h, roots, knobs):
+    """:func:`_hinf_batched`'s results by the secant search of :func:`_peak_refined`; the systems whose
+    search did not settle run the zoom of :func:`_hinf_batched` instead."""
+    batch = A.shape[:-2]
+    flat = lambda x, k: x.reshape((-1,) + x.shape[x.ndim - k:])
+    args = [flat(A, 2), flat(Ah, 2), flat(B, 2), flat(C, 2), flat(D, 2), h.reshape(-1), flat(roots, 1)]
+    g, a, w, ok = _refined_batched(*args, knobs[0], knobs[1])
+    bad = np.flatnonzero(~_concrete(ok))
+    if bad.size:
+        size = _padded(bad.size)
+        pick = jnp.asarray(np.concatenate([bad, np.full(size - bad.size, bad[0])]))
+        g2, a2, w2 = _hinf_batched(*(x[pick] for x in args), *knobs)
+        k = pick[:bad.size]
+        g, a, w = g.at[k].set(g2[:bad.size]), a.at[k].set(a2[:bad.size]), w.at[k].set(w2[:bad.size])
+    return g.reshape(batch), a.reshape(batch), w.reshape(batch)
