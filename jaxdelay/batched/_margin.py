@@ -43,6 +43,7 @@ from .._aot import cached
 from ._common import (CHUNK_BYTES, CHUNK_MAX, batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype,
                       float_dtype)
 from ._linalg import solve as small_solve
+from ._roots import _padded
 from . import lapack
 
 DEFAULT_NEWTON = 3
@@ -336,6 +337,145 @@ def delay_margin(A, Ah, *, newton: int = DEFAULT_NEWTON, chunk: int | None = Non
     if A.shape[-1] != A.shape[-2] or Ah.shape[-2:] != A.shape[-2:]:
         raise ValueError(f"Incompatible dimensions: A is {A.shape[-2:]} and Ah is {Ah.shape[-2:]}; both must be n×n")
     n = A.shape[-1]
+    traced = any(isinstance(x, jax.core.Tracer) for x in (A, Ah))
+    if n >= SWEEP_MIN_N and A.size and not traced:
+        m, w, ok = (x.reshape(batch) for x in _swept(A.reshape((-1, n, n)), Ah.reshape((-1, n, n)), int(newton)))
+        return (m, w, ok) if return_details else m
     chunk = int(chunk) if chunk else _default_chunk(n)
     m, w, ok = _margin_cached(A, Ah, newton=int(newton), chunk=chunk)
     return (m, w, ok) if return_details else m
+
+
+# --------------------------------------------------------------------------------------------
+# From n = SWEEP_MIN_N: the crossings from a sweep of θ over the n×n eigenvalues of A + A_h e^{−jθ}
+
+SWEEP_MIN_N = 12       # from this n (outside jit/vmap) the sweep runs first: n(n²) eig work instead of n⁶
+SWEEP = 64             # steps of θ on [0, π]
+SWEEP_MATCH = 0.25     # a branch's predicted next eigenvalue: nearest ≤ this × second nearest (matched)
+SWEEP_MODEL = 0.05     # the trapezoid residual of a branch over a step ≤ this × its chord (the cubic is trusted)
+SWEEP_CLEAR = 8.0      # the cubic's |Re λ| stays above this × the residual away from a crossing
+SWEEP_NEAR = 3.0       # an eigenvalue within this many steps |Δθ λ′| of the axis: its branch is checked
+SWEEP_SUB = 16         # points of each step's cubic where its real part is read
+
+
+_DEBUG = False
+
+
+def _hermite(t):
+    """Cubic Hermite basis on [0, 1] at t (m,): rows for p(0), p′(0), p(1), p′(1)."""
+    t2, t3 = t * t, t * t * t
+    return jnp.stack([2 * t3 - 3 * t2 + 1, t3 - 2 * t2 + t, -2 * t3 + 3 * t2, t3 - t2])
+
+
+def _sweep_one(A, Ah, newton: int, steps: int):
+    """(margin, ω, confirmed, conclusive) of one system from a sweep of θ over the eigenvalues of
+    F(θ) = A + A_h e^{−jθ} (unbatched; the arguments carry no derivative here).
+
+    s = jω is a root at delay h exactly when jω is an eigenvalue of F(θ) with θ = ωh mod 2π; by
+    conjugation θ ∈ [0, π] with ω of either sign covers θ ∈ [0, 2π) (ω < 0 at θ is −ω at 2π − θ).
+    F is sampled at ``steps`` + 1 points; each eigenvalue λ carries λ′ = (V⁻¹ F′ V)ᵢᵢ, and each
+    eigenvalue is matched to the one nearest its prediction λ + Δθ λ′ at the next point. On each
+    step a branch is the cubic Hermite interpolant of (λ, λ′) at both ends, trusted when the trapezoid
+    residual |λ₁ − λ₀ − Δθ (λ₀′ + λ₁′)/2| is at most ``SWEEP_MODEL`` × the chord. A crossing is a sign change of
+    the cubic's real part (read at ``SWEEP_SUB`` + 1 points); away from it the real part must stay
+    ``SWEEP_CLEAR`` × the residual off the axis (a branch grazing the axis, which could cross twice
+    within a step, is not conclusive). The crossings with the smallest delays are polished by
+    :func:`_polish`, as the pencil's are. Conclusive where every match is unambiguous and every branch
+    passes; the rest goes to the pencil.
+    """
+    cdt = complex_dtype(A.dtype)
+    n = A.shape[-1]
+    finite = jnp.all(jnp.isfinite(A)) & jnp.all(jnp.isfinite(Ah))
+    A0, Ah0 = (jnp.where(finite, x, 0.0) for x in (A, Ah))
+    hurwitz = jnp.max(lapack.eigvals(A0 + Ah0).real) < 0
+    A1 = jnp.where(hurwitz, A0, -jnp.eye(n, dtype=A.dtype))
+    dth = np.pi / steps
+    theta = jnp.linspace(0.0, np.pi, steps + 1, dtype=A.dtype)
+    e = jnp.exp(-1j * theta).astype(cdt)[:, None, None]
+    Ahc = Ah0.astype(cdt)
+    lam, V = lapack.eig(A1.astype(cdt) + Ahc * e)
+    dlam = jnp.diagonal(lapack.solve(V, (-1j * e * Ahc) @ V), axis1=-2, axis2=-1)     # λ′ = (V⁻¹ F′ V)ᵢᵢ
+    lam0, dl0 = lam[:-1], dth * dlam[:-1]
+    tiny = 1e-12 * (1.0 + jnp.abs(lam0))
+    dist = jnp.abs((lam0 + dl0)[:, :, None] - lam[1:, None, :])                        # (steps, n, n)
+    near, j = jax.lax.top_k(-dist, 2)
+    j = j[..., 0]
+    back = jnp.argmin(jnp.abs((lam[1:] - dth * dlam[1:])[:, None, :] - lam0[:, :, None]), axis=1)   # (steps, n)
+    lam1 = jnp.take_along_axis(lam[1:], j, -1)
+    dl1 = dth * jnp.take_along_axis(dlam[1:], j, -1)
+    # only branches that come near the axis need a match and a model: |Re λ| within SWEEP_NEAR steps
+    near0 = jnp.abs(lam0.real) <= SWEEP_NEAR * jnp.abs(dl0) + tiny
+    near_next = jnp.abs(lam[1:].real) <= SWEEP_NEAR * dth * jnp.abs(dlam[1:]) + tiny
+    relevant = near0 | jnp.take_along_axis(near_next, j, -1)
+    hit = jnp.sum(jax.nn.one_hot(j, n, dtype=jnp.int32) * relevant[..., None], axis=1)             # (steps, n)
+    mutual = jnp.take_along_axis(back, j, -1) == jnp.arange(n)
+    matched = jnp.all(~relevant | (mutual & (-near[..., 0] <= SWEEP_MATCH * -near[..., 1])), axis=-1)
+    matched = matched & jnp.all((hit == 1) | ((hit == 0) & ~near_next), axis=-1)
+    # the count of eigenvalues right of the axis changes by the relevant branches' sign changes only
+    right0, right1 = jnp.sum(lam0.real > 0, axis=-1), jnp.sum(lam[1:].real > 0, axis=-1)
+    flips = jnp.sum(jnp.where(relevant, (lam1.real > 0).astype(jnp.int32) - (lam0.real > 0), 0), axis=-1)
+    matched = jnp.all(matched & (right1 - right0 == flips))
+    chord = lam1 - lam0
+    resid = jnp.abs(chord - 0.5 * (dl0 + dl1)) + tiny
+    model = ~relevant | (resid <= SWEEP_MODEL * jnp.abs(chord) + 2 * tiny)
+    t = jnp.linspace(0.0, 1.0, SWEEP_SUB + 1, dtype=A.dtype)
+    coef = jnp.stack([lam0, dl0, lam1, dl1], axis=-1)                                   # (steps, n, 4)
+    x = (coef @ _hermite(t).astype(cdt)).real                                           # (steps, n, SUB+1)
+    change = (x[..., :-1] * x[..., 1:] < 0) & relevant[..., None]
+    count = jnp.sum(change, axis=-1)
+    i = jnp.argmax(change, axis=-1)
+    clear = SWEEP_CLEAR * resid
+    k = jnp.arange(SWEEP_SUB + 1)
+    away = (k[None, None, :] != i[..., None]) & (k[None, None, :] != i[..., None] + 1)
+    far = ~relevant | (jnp.min(jnp.where((count[..., None] == 0) | away, jnp.abs(x), jnp.inf), axis=-1) > clear)
+    cross = count == 1
+    conclusive = finite & matched & jnp.all(model & far & (count <= 1))
+    xi, xj = jnp.take_along_axis(x, i[..., None], -1)[..., 0], jnp.take_along_axis(x, i[..., None] + 1, -1)[..., 0]
+    tc = (i + xi / jnp.where(cross, xi - xj, 1.0)) / SWEEP_SUB
+    lam_c = jnp.sum(coef * _hermite(tc.reshape(-1)).T.reshape(tc.shape + (4,)).astype(cdt), axis=-1)
+    th = theta[:-1, None] + dth * tc
+    w = lam_c.imag
+    conclusive = conclusive & jnp.all(~cross | (jnp.abs(w) > 1e-9 * (1.0 + jnp.abs(lam_c))))
+    h = jnp.where(w > 0, th, 2 * np.pi - th) / jnp.where(cross, jnp.abs(w), 1.0)
+    h, w = jnp.where(cross, h, jnp.inf).reshape(-1), jnp.abs(w).reshape(-1)
+    _, top = jax.lax.top_k(-h, POLISH)
+    w, h = w[top], h[top]
+    ok = jnp.isfinite(h)
+    w_in, h_in = jnp.where(ok, w, 1.0), jnp.where(ok, h, 1.0)
+    w_p, h_p, settled = _polish(A1, Ah0, w_in, h_in, newton)
+    hk = jnp.where(ok, jnp.where(settled, h_p, h_in), jnp.inf)
+    kk = jnp.argmin(hk)
+    none = ~jnp.any(ok)
+    use = settled[kk] & hurwitz & ~none
+    margin = jnp.where(none, jnp.inf, _differentiable_margin(A0, Ah0, jnp.where(use, w_p[kk], 1.0), hk[kk], use))
+    margin = jnp.where(hurwitz, margin, 0.0)
+    omega = jnp.where(hurwitz & ~none, jnp.where(settled[kk], w_p[kk], w_in[kk]), jnp.nan)
+    # a crossing whose polish did not settle goes to the pencil too (it decides ``confirmed`` there)
+    if _DEBUG:
+        return dict(matched=matched, model=jnp.all(model), far=jnp.all(far), count=jnp.max(count), hurwitz=hurwitz,
+                    settled=none | settled[kk], rel=jnp.sum(relevant),
+                    mres=jnp.max(jnp.where(relevant, resid / jnp.abs(chord), 0)))
+    return margin, omega, ~hurwitz | (conclusive & (none | settled[kk]))
+
+
+@partial(jax.jit, static_argnames=("newton", "steps", "chunk"))
+def _sweep_batched(A, Ah, newton, steps, chunk):
+    """Flat batch → margin, ω, conclusive (B,) of :func:`_sweep_one`."""
+    return chunked_map(lambda a, b: _sweep_one(a, b, newton, steps), (A, Ah), chunk)
+
+
+def _swept(A, Ah, newton: int):
+    """:func:`_margin_batched`'s (margin, ω, confirmed) of a flat batch by the sweep; the systems it
+    does not decide run the pencil."""
+    n = A.shape[-1]
+    chunk = chunk_size(16 * (SWEEP + 1) * n * n * (6 + SWEEP_SUB))
+    m, w, good = _sweep_batched(A, Ah, newton, SWEEP, chunk)
+    ok = jnp.ones(m.shape, bool)
+    bad = np.flatnonzero(~np.asarray(good))
+    if bad.size:
+        size = _padded(bad.size)
+        pick = jnp.asarray(np.concatenate([bad, np.full(size - bad.size, bad[0])]))
+        m2, w2, ok2 = _margin_batched(A[pick], Ah[pick], newton, _default_chunk(n))
+        k = pick[:bad.size]
+        m, w, ok = m.at[k].set(m2[:bad.size]), w.at[k].set(w2[:bad.size]), ok.at[k].set(ok2[:bad.size])
+    return m, w, ok
