@@ -149,7 +149,8 @@ def _refine(f, w, idx, v0):
     rule on φ′ = −σ′/σ³, the derivative of σ⁻²: near a resonance σ⁻² ≈ |jω − s_r|²/|R|² is
     quadratic, so φ′ is nearly linear across the bracket even when the peak is much narrower than the
     grid step (σ′ itself is not, and stalls regula falsi). Returns the best (ω, σ) seen per candidate
-    and whether its search settled (a bracket, and a last step ≤ ``SECANT_TOL`` ω); candidates at
+    and whether its search settled (a bracket, and a last step ≤ ``SECANT_TOL`` ω, 50 ε ω in a dtype
+    where that is larger); candidates at
     the grid's top end, without a sign bracket or not settled are not, nor any non-finite value.
     """
     G = w.shape[0]
@@ -188,7 +189,8 @@ def _refine(f, w, idx, v0):
 
     init = (a, ga, b, gb, jnp.zeros(c, jnp.int32), w0, w0, v0, jnp.full(c, jnp.inf, w.dtype))
     (a, ga, b, gb, _, x, bw, bv, moved), fin = jax.lax.scan(step, init, None, length=SECANT)
-    settled = (moved <= SECANT_TOL * x) | (b - a <= SECANT_TOL * x)
+    tol = max(SECANT_TOL, 50 * float(jnp.finfo(w.dtype).eps))     # float32: 6e-6 (its σ is good to ~1e-6)
+    settled = (moved <= tol * x) | (b - a <= tol * x)
     ok = skip | at_zero | (live & settled & jnp.all(fin, axis=0) & jnp.isfinite(bv))
     return bw, bv, ok
 
@@ -249,7 +251,8 @@ def hinf_norm(A, Ah, B, C, D, h, *, grid: int = GRID, candidates: int = CANDIDAT
     h : array (...), constant delay ≥ 0. Batch axes broadcast.
     grid, candidates, rounds, zoom : static search knobs: logarithmic grid size over
         [1e-3, 1e2]·(1 + ‖A‖_F + ‖A_h‖_F), number of local maxima refined, zoom rounds and points
-        per round (each round shrinks the bracket by (zoom+1)/2).
+        per round (each round shrinks the bracket by (zoom+1)/2). From n = 6 outside ``jit``/``vmap``
+        the zoom runs only for the systems whose secant search (Notes) does not settle.
     N : collocation size of the root finder (see :func:`rightmost_roots`). Default (None): chosen
         from the data and verified per system, as :func:`rightmost_roots` does (two passes; inside
         ``jit``/``vmap`` one pass with its ``DEFAULT_NODES``). The stability decision (norm ``inf``)
@@ -271,6 +274,15 @@ def hinf_norm(A, Ah, B, C, D, h, *, grid: int = GRID, candidates: int = CANDIDAT
     where the peak is unique. Float32 measured ~1e-6 relative on the test systems: use float64
     when the 1e-6 accuracy matters (sharp resonances lose digits in float32).
     On GPUs, see :func:`rightmost_roots` about non-symmetric ``eig``.
+
+    From n = ``REFINE_MIN_N`` = 6, outside ``jit``/``vmap`` (where the values are known), each grid
+    maximum is refined by a secant search instead of the zoom: regula falsi (Illinois) on the
+    derivative of σ⁻², bracketed by the neighbouring grid points, with dσ/dω = Re(uᴴ H′(jω) v) from
+    one stacked solve of M and Mᴴ (22 solves a candidate instead of the zoom's 110). A system where
+    a search finds no sign bracket or does not settle to 1e-8·ω in 8 steps runs the zoom instead
+    (a candidate at most half as high on the grid as a settled peak is left out of that test). On
+    1260 random systems of order 2–16 (one to three inputs and outputs) the two agree to 1e-8
+    relative (``tests/test_batched_hinf_search.py``, ``-m slow``), and on closed forms to 1e-10.
     """
     A, Ah, B, C, D, h = _prepare(A, Ah, B, C, D, h)
     # only the rightmost root decides (stability); the others place grid points, so depth 1

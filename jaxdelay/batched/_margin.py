@@ -318,6 +318,18 @@ def delay_margin(A, Ah, *, newton: int = DEFAULT_NEWTON, chunk: int | None = Non
     The eigenproblem is LAPACK ``geev`` on the CPU; on GPUs see :func:`rightmost_roots` (non-symmetric
     ``eig``); the rest runs on any device.
 
+    From n = ``SWEEP_MIN_N`` = 12, outside ``jit``/``vmap``/``grad`` (values known), the crossings
+    come first from a sweep of θ ∈ [0, π] over the n×n eigenvalues of A + A_h e^{−jθ} (65 complex
+    n×n eigenproblems instead of one real n²×n² one): each branch near the imaginary axis is matched
+    between neighbouring θ (by λ + Δθ λ′, unambiguously both ways) and modelled by the cubic Hermite
+    interpolant of λ and λ′ on each step, checked by its trapezoid residual, and a crossing is a sign
+    change of its real part; the crossings are polished as the pencil's. A system where a match is
+    ambiguous, a model fails, the count right of the axis changes otherwise, or a branch grazes the
+    axis (it could cross twice within one step) runs the pencil. This is a numerical argument, not
+    a proof (a branch that turns back to the axis within one step, sharper than its cubic, could hide
+    two crossings). Against the pencil on 400 random systems of order 12 and 16 it agreed to 1e-10
+    (``tests/test_batched_margin_sweep.py``, ``-m slow``); ``chunk`` applies to the pencil only.
+
     References
     ----------
     J. Chen, G. Gu, C. N. Nett, "A new method for computing delay margins for stability of linear
@@ -356,9 +368,6 @@ SWEEP_MODEL = 0.05     # the trapezoid residual of a branch over a step ≤ this
 SWEEP_CLEAR = 8.0      # the cubic's |Re λ| stays above this × the residual away from a crossing
 SWEEP_NEAR = 3.0       # an eigenvalue within this many steps |Δθ λ′| of the axis: its branch is checked
 SWEEP_SUB = 16         # points of each step's cubic where its real part is read
-
-
-_DEBUG = False
 
 
 def _hermite(t):
@@ -451,10 +460,6 @@ def _sweep_one(A, Ah, newton: int, steps: int):
     margin = jnp.where(hurwitz, margin, 0.0)
     omega = jnp.where(hurwitz & ~none, jnp.where(settled[kk], w_p[kk], w_in[kk]), jnp.nan)
     # a crossing whose polish did not settle goes to the pencil too (it decides ``confirmed`` there)
-    if _DEBUG:
-        return dict(matched=matched, model=jnp.all(model), far=jnp.all(far), count=jnp.max(count), hurwitz=hurwitz,
-                    settled=none | settled[kk], rel=jnp.sum(relevant),
-                    mres=jnp.max(jnp.where(relevant, resid / jnp.abs(chord), 0)))
     return margin, omega, ~hurwitz | (conclusive & (none | settled[kk]))
 
 
