@@ -27,6 +27,9 @@ det(jωI − A − A_h e^{−jωh}) = 0 in (ω, h) polish it to machine precisio
 crossing delay: the loop is stable for every constant delay in [0, margin) (a retarded equation's
 roots move continuously with h and enter the right half-plane only through the imaginary axis).
 
+From n = 12 (outside ``jit``) the crossings come first from a sweep of θ over the n×n eigenvalues of
+A + A_h e^{−jθ} (:func:`_sweep_one`), and the pencil runs only for the systems the sweep cannot decide.
+
 Reference: J. Chen, G. Gu, C. N. Nett, "A new method for computing delay margins for stability of
 linear delay systems", Systems & Control Letters 26 (1995) 107–117 (the 2n² pencil and
 h = min θ_k/ω_k); the Cayley map and the symmetric/antisymmetric reduction are this module's.
