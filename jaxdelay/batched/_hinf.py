@@ -3,11 +3,10 @@
 ‖G‖∞ = sup_ω σ_max(C (jωI − A − A_h e^{−jωh})⁻¹ B + D). The peak is searched on a logarithmic
 frequency grid scaled to the system, merged with the imaginary parts of the rightmost roots (where
 lightly damped resonances sit, so a sharp peak is not missed between grid points), and each of the
-best local maxima is then refined by nested zooming grids (from n = 6, outside ``jit``, by a secant search on
-the derivative of σ⁻² bracketed by the grid, the zoom only where it does not settle: :func:`_refine`). The
-value at the refined frequency is
-evaluated once more with the frequency held fixed, so ``jax.grad`` gives the envelope-theorem
-derivative of the peak (valid where the peak is unique).
+best local maxima is then refined by nested zooming grids (from n = 6, outside ``jit``, by a secant
+search on the derivative of σ⁻² bracketed by the grid, the zoom only where it does not settle:
+:func:`_refine`). The value at the refined frequency is evaluated once more with the frequency held
+fixed, so ``jax.grad`` gives the envelope-theorem derivative of the peak (valid where the peak is unique).
 """
 from __future__ import annotations
 
