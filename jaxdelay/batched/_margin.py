@@ -330,8 +330,9 @@ def delay_margin(A, Ah, *, newton: int = DEFAULT_NEWTON, chunk: int | None = Non
     ambiguous, a model fails, the count right of the axis changes otherwise, or a branch grazes the
     axis (it could cross twice within one step) runs the pencil. This is a numerical argument, not
     a proof (a branch that turns back to the axis within one step, sharper than its cubic, could hide
-    two crossings). Against the pencil on 400 random systems of order 12 and 16 it agreed to 1e-10
-    (``tests/test_batched_margin_sweep.py``, ``-m slow``); ``chunk`` applies to the pencil only.
+    two crossings). Against the pencil on 400 systems of order 12 and 16 (300 random, 100 with a
+    closed form) it agreed to 1e-10 where it decided (``tests/test_batched_margin_sweep.py``,
+    ``-m slow``); ``chunk`` applies to the pencil only.
 
     References
     ----------
