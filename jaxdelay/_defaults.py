@@ -16,6 +16,10 @@ DESIGN_MAX_H_RTOL = 1e-2
 """design_max_h (``design --largest-hmax``): the same for a design, whose probes are whole designs (tens of
 SDPs each), so the bracket is ten times wider; the result says which width it reached."""
 
+SDP_STRUCTURED_KKT_FROM = 0
+"""Unknowns from which CVXOPT's normal equations are formed from the LMIs' Kronecker factors
+(``jaxdelay.lmi._kkt``) instead of its own Cholesky KKT solver on a dense G (``jaxdelay.lmi._backends.solve_cvxopt``)."""
+
 SDP_CVXOPT_FROM_CONE = 30
 """The SDP solver by problem size (``jaxdelay.lmi._solvers.lead_solver``): an SDP whose largest PSD block has
 at least this order goes to CVXOPT first (the normal equations: a dense system of side #unknowns), a smaller

@@ -84,17 +84,66 @@ CVXOPT_OPTIONS = {"abstol": 1e-7, "reltol": 1e-6, "feastol": 1e-7, "maxiters": 1
 stalled step) at n = 8 and 12 with the same point; the verifier decides either way."""
 
 
-def solve_cvxopt(data, options=None) -> Raw:
-    """``cvxopt.solvers.conelp`` on ``data`` with the Cholesky KKT solver (the normal equations), G dense.
+def structured_kkt(data):
+    """A :class:`~jaxdelay.lmi._kkt.StructuredKKT` of ``data`` when its blocks carry Kronecker factors that reproduce
+    its rows (checked at a random point, to 1e-9 relative), else None."""
+    from . import _kkt
 
-    A dense G is what the normal equations multiply anyway (each unknown of an analysis enters most
+    make = getattr(data, "structure", None)
+    st = make() if callable(make) else None
+    if st is None:
+        return None
+    try:
+        kkt = _kkt.StructuredKKT(data, st)
+    except ValueError:
+        return None
+    x = np.random.default_rng(0).standard_normal(data.A.shape[1])
+    ref = data.A @ x
+    got, r, mats = np.empty_like(ref), 0, iter(kkt.block_matrices(x))
+    for kind, k in data.cones:
+        size = k * (k + 1) // 2 if kind == "psd" else k
+        if kind == "psd":
+            M = next(mats)
+            iu = np.array([(i, j) for j in range(k) for i in range(j + 1)])
+            got[r:r + size] = M[iu[:, 0], iu[:, 1]] * np.where(iu[:, 0] == iu[:, 1], 1.0, math.sqrt(2.0))
+        else:
+            got[r:r + size] = ref[r:r + size]
+        r += size
+    if not np.allclose(got, ref, rtol=1e-9, atol=1e-9 * (1.0 + np.abs(ref).max())):
+        return None
+    return kkt
+
+
+KKT_SETTING = "JAXDELAY_CVXOPT_KKT"
+"""``auto`` (the default: the structured KKT solver where the data carry factors and have at least
+:data:`jaxdelay._defaults.SDP_STRUCTURED_KKT_FROM` unknowns), ``structured`` or ``chol`` (CVXOPT's own)."""
+
+
+def solve_cvxopt(data, options=None, kkt=None) -> Raw:
+    """``cvxopt.solvers.conelp`` on ``data`` with the normal equations: from the LMIs' Kronecker factors
+    (:mod:`._kkt`, G an operator) when the data carry them and ``kkt`` (default: the setting :data:`KKT_SETTING`)
+    allows, else CVXOPT's Cholesky KKT solver on a dense G.
+
+    A dense G is what CVXOPT's normal equations multiply anyway (each unknown of an analysis enters most
     entries of the large blocks); CVXOPT's sparse path is slower on it (measured)."""
+    import os
+
     import cvxopt
 
-    G, h, dims = cvxopt_form(data)
-    Gd = cvxopt.matrix(G.toarray())   # the NumPy copy is freed at once: one dense G lives, not two
-    del G
-    opts = dict(CVXOPT_OPTIONS, **(options or {}), show_progress=False)
+    from .. import _defaults
+
+    how = (kkt or os.environ.get(KKT_SETTING, "auto")).strip().lower()
+    skkt = None
+    if how == "structured" or (how == "auto" and data.A.shape[1] >= _defaults.SDP_STRUCTURED_KKT_FROM):
+        skkt = structured_kkt(data)
+    if skkt is not None:
+        Gd, h, dims, kktsolver = skkt.G, cvxopt.matrix(skkt.h), skkt.dims, skkt.kktsolver
+    else:
+        G, h, dims = cvxopt_form(data)
+        Gd = cvxopt.matrix(G.toarray())   # the NumPy copy is freed at once: one dense G lives, not two
+        del G
+        h, kktsolver = cvxopt.matrix(h), "chol"
+    opts = {**CVXOPT_OPTIONS, "show_progress": False, **(options or {})}
     t0 = time.perf_counter()
     # CVXOPT reads its options from the module-level dict: set them for this call only
     old = dict(cvxopt.solvers.options)
@@ -102,7 +151,7 @@ def solve_cvxopt(data, options=None) -> Raw:
     cvxopt.solvers.options.update(opts)
     try:
         sol = _native.call(cvxopt.solvers.conelp, cvxopt.matrix(np.asarray(data.c, float)),
-                           Gd, cvxopt.matrix(h), dims, kktsolver="chol")
+                           Gd, h, dims, kktsolver=kktsolver)
     except (ArithmeticError, ValueError) as e:   # a singular KKT system (CVXOPT raises ArithmeticError)
         return Raw("solver_error", None, time.perf_counter() - t0, None, None, error=f"{e.__class__.__name__}: {str(e)[:200]}")
     finally:

@@ -208,7 +208,18 @@ class FixedGainData:
         cones.append(("nonneg", 1))
         c = np.zeros(self.size)
         c[-1] = 1.0
-        return ConicData(c, sp.csc_matrix(np.concatenate(rows_A)), np.concatenate(b), cones)
+        return ConicData(c, sp.csc_matrix(np.concatenate(rows_A)), np.concatenate(b), cones,
+                         None if scaled else (lambda: self.structure(F, coef)))
+
+    def structure(self, F, coef):
+        """The Kronecker factors of :meth:`data`'s PSD blocks (:func:`jaxdelay.lmi._kkt.trace_blocks`), or None."""
+        from ._kkt import Structure, trace_blocks
+
+        cond, nv = self.condition, self.plant.n_vertices
+        fac = trace_blocks(lambda lk, g2, ops: [(1.0, M) for _, M in cond.positive(lk, ops)] + [
+            (-1.0, M) for i in range(nv) for _, M in cond.negative(self.plant.vertex(i), F, lk, coef, g2, ops=ops)],
+            [(name, shp, sym) for name, shp, sym in self.vars])
+        return None if fac is None else Structure([v + (int(o),) for v, o in zip(self.vars, self.offsets)], fac)
 
     def _rows(self, blocks, scaled: bool = False):
         """[(A, b, order)] of ``blocks(lk, γ², ops)`` = [(sign, matrix)] on the stack of unit points, each

@@ -155,6 +155,9 @@ class ConicData:
     A: "sp.csc_matrix"
     b: np.ndarray
     cones: list
+    structure: object = None
+    """None, or a callable giving the LMIs' Kronecker factors (:class:`jaxdelay.lmi._kkt.Structure`, or None when
+    the builder does not trace): CVXOPT then forms its normal equations from them (:mod:`._kkt`)."""
 
 
 SOLVER_SETTING = "JAXDELAY_SDP_SOLVER"

@@ -1,0 +1,481 @@
+"""A structured KKT solver for CVXOPT's ``conelp``: the normal equations from the LMIs' Kronecker structure.
+
+CVXOPT's Cholesky KKT solver (``kktsolver="chol"``) scales every column of a dense G by the block scalings and
+forms H = Gᵀ W⁻¹ W⁻ᵀ G by one Gram product: p columns of k² rows per PSD block of order k, ~p k³ for the scaling
+and p² k² for the product (p unknowns). In a fixed-gain SDP each LK matrix X (r × c) enters block k as
+sym(Σ_t L_t X R_tᵀ) with a few thin factors L_t (k × r), R_t (k × c): the builder says so, and
+:func:`trace_blocks` reads the factors off it by running it on :class:`Lin` (a linear expression that keeps
+them). Then, with Z = W⁻¹W⁻ᵀ's matrix in block k, the entry of H between the unit matrices E_ij of X and E_kl
+of Y is
+
+    ½ Σ_{t,u} (R_tᵀ Z L'_u)_{jk} (R'_uᵀ Z L_t)_{li} + (R_tᵀ Z R'_u)_{jl} (L'_uᵀ Z L_t)_{ki},
+
+products of small Grams of the Z-weighted factors: per pair of LK matrices one matrix product with an inner
+dimension of (terms × terms), not of k². The scalar unknowns (γ²) and anything the trace does not cover stay
+dense columns. G itself is applied from the factors too (no dense G: the memory is H's).
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+
+class Lin:
+    """A matrix linear in named unknown matrices, Σ_t L_t X_t R_tᵀ (constants dropped): what a builder written
+    with ``@``, ``+``, ``*``, ``.T``, slices and block assembly makes of its unknowns, with the factors kept.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        (rows, columns).
+    terms : list of (str, ndarray, ndarray, bool)
+        (unknown, L, R, transposed): L X Rᵀ, or L Xᵀ Rᵀ when ``transposed``.
+    symmetric : mapping of str to bool
+        Which unknowns are symmetric (X' = X: a transpose only swaps the factors).
+    """
+
+    __array_ufunc__ = None  # NumPy operators defer to Lin's reflected methods
+
+    def __init__(self, shape, terms, symmetric):
+        self.shape, self.terms, self.symmetric = tuple(shape), terms, symmetric
+
+    @classmethod
+    def unknown(cls, name, shape, symmetric):
+        r, c = shape
+        return cls(shape, [(name, np.eye(r), np.eye(c), False)], {name: symmetric})
+
+    ndim = 2
+
+    def _new(self, shape, terms, other=None):
+        sym = dict(self.symmetric) if other is None else {**self.symmetric, **other.symmetric}
+        return Lin(shape, terms, sym)
+
+    def __add__(self, other):
+        if isinstance(other, Lin):
+            if other.shape != self.shape:
+                raise TypeError("Lin: shapes differ in a sum")
+            return self._new(self.shape, self.terms + other.terms, other)
+        if np.ndim(other) > 0 and np.shape(other) != self.shape:
+            raise TypeError("Lin: a constant of another shape")
+        return self  # constants do not enter G
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return self * -1.0
+
+    def __sub__(self, other):
+        return self + (-other if isinstance(other, Lin) else other)
+
+    def __rsub__(self, other):
+        return (-self) + other
+
+    def __mul__(self, s):
+        if isinstance(s, Lin) or np.ndim(s) != 0:
+            raise TypeError("Lin: only scalar multiples are linear here")
+        s = float(s)
+        return self._new(self.shape, [(n, s * L, R, f) for n, L, R, f in self.terms])
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, s):
+        return self * (1.0 / float(s))
+
+    def __matmul__(self, B):
+        if isinstance(B, Lin):
+            raise TypeError("Lin: a product of two unknowns is not linear")
+        B = np.asarray(B, float)
+        return self._new((self.shape[0], B.shape[1]), [(n, L, B.T @ R, f) for n, L, R, f in self.terms])
+
+    def __rmatmul__(self, A):
+        A = np.asarray(A, float)
+        return self._new((A.shape[0], self.shape[1]), [(n, A @ L, R, f) for n, L, R, f in self.terms])
+
+    @property
+    def T(self):
+        return self._new(self.shape[::-1], [(n, R, L, f if self.symmetric[n] else not f) for n, L, R, f in self.terms])
+
+    def __getitem__(self, key):
+        key = key if isinstance(key, tuple) else (key,)
+        key = tuple(k for k in key if k is not Ellipsis)
+        if len(key) == 1:
+            key = key + (slice(None),)
+        if len(key) != 2:
+            raise TypeError("Lin: only 2-D indexing")
+        rows, cols = np.arange(self.shape[0])[key[0]], np.arange(self.shape[1])[key[1]]
+        if np.ndim(rows) != 1 or np.ndim(cols) != 1:
+            raise TypeError("Lin: only slices and index lists")
+        return self._new((len(rows), len(cols)), [(n, L[rows], R[cols], f) for n, L, R, f in self.terms])
+
+
+def _bmat(rows):
+    """Block assembly for :class:`Lin` entries (constant entries only give their shapes)."""
+    hs = [np.shape(row[0])[0] for row in rows]
+    ws = [np.shape(b)[1] for b in rows[0]]
+    H, Wd = sum(hs), sum(ws)
+    terms, sym = [], {}
+    r0 = 0
+    for row, h in zip(rows, hs):
+        c0 = 0
+        for blk, w in zip(row, ws):
+            if isinstance(blk, Lin):
+                sym.update(blk.symmetric)
+                for n, L, R, f in blk.terms:
+                    Lp = np.zeros((H, L.shape[1]))
+                    Lp[r0:r0 + h] = L
+                    Rp = np.zeros((Wd, R.shape[1]))
+                    Rp[c0:c0 + w] = R
+                    terms.append((n, Lp, Rp, f))
+            c0 += w
+        r0 += h
+    return Lin((H, Wd), terms, sym)
+
+
+def trace_ops():
+    """The :class:`~jaxdelay.lmi.conditions._ops.Ops` that assemble :class:`Lin` blocks.
+
+    Returns
+    -------
+    Ops
+    """
+    from .conditions._ops import Ops
+
+    return Ops(_bmat, lambda r, c: np.zeros((r, c)), lambda k: np.eye(k), lambda h: 1.0 / (h * h))
+
+
+def _compress(pairs, tol=1e-13):
+    """Σ_t L_t X R_tᵀ with the fewest terms (the rank of Σ_t vec(L_t) vec(R_t)ᵀ): (Lc, Rc), term t in columns
+    t·r … (t+1)·r of Lc (and t·c … of Rc)."""
+    k, r = pairs[0][0].shape
+    c = pairs[0][1].shape[1]
+    VL = np.stack([L.reshape(-1) for L, _ in pairs], 1)
+    VR = np.stack([R.reshape(-1) for _, R in pairs], 1)
+    QL, RL = np.linalg.qr(VL)
+    QR, RR = np.linalg.qr(VR)
+    U, s, Vt = np.linalg.svd(RL @ RR.T)
+    keep = s > tol * max(s[0], 1e-300) if s.size and s[0] > 0 else np.zeros(0, bool)
+    if not keep.any():
+        return None
+    Lk = (QL @ (U[:, keep] * s[keep])).T.reshape(-1, k, r)
+    Rk = (QR @ Vt[keep].T).T.reshape(-1, k, c)
+    return np.concatenate(list(Lk), 1), np.concatenate(list(Rk), 1)
+
+
+def block_factors(sign, lin: Lin):
+    """{unknown: (Lc, Rc)} of one PSD block of the conic data, sign·sym(M) − εI ⪰ 0 with M = ``lin``: G's
+    column map of that block is X ↦ −sign·sym(Σ_t L_t X R_tᵀ) (G x + s = h). A transposed term L Xᵀ Rᵀ counts
+    as R X Lᵀ (the same symmetric part)."""
+    by = {}
+    for n, L, R, f in lin.terms:
+        if f and not lin.symmetric[n]:
+            L, R = R, L
+        by.setdefault(n, []).append((-sign * L, R))
+    out = {}
+    for n, pairs in by.items():
+        comp = _compress(pairs)
+        if comp is not None:
+            out[n] = comp
+    return out
+
+
+def trace_blocks(blocks, variables):
+    """The factors of every PSD block a builder makes, or None when the builder does not trace.
+
+    Parameters
+    ----------
+    blocks : callable
+        ``blocks(lk, gamma2, ops)`` → [(sign, matrix)], as :class:`~jaxdelay.lmi._conic.FixedGainData` calls it.
+    variables : list of (str, (int, int), bool)
+        (name, shape, symmetric) of the LK matrices.
+
+    Returns
+    -------
+    list of dict or None
+        Per block, {unknown: (Lc, Rc)} (:func:`block_factors`).
+    """
+    lk = {name: Lin.unknown(name, shp, sym) for name, shp, sym in variables}
+    try:
+        out = blocks(lk, 0.0, trace_ops())
+    except (TypeError, ValueError, IndexError, AttributeError):
+        return None
+    res = []
+    for sign, M in out:
+        if not isinstance(M, Lin):
+            return None
+        res.append(block_factors(sign, M))
+    return res
+
+
+class Structure:
+    """What :class:`StructuredKKT` needs beyond the conic data: the LK matrices' coordinates and every PSD block's
+    factors, in the order of the data's PSD cones.
+
+    Parameters
+    ----------
+    variables : list of (str, (int, int), bool, int)
+        (name, shape, symmetric, offset of its first coordinate): symmetric ones in the upper triangle column by
+        column (E_ii, E_ij + E_ji), others column-major (E_ij).
+    blocks : list of dict
+        Per PSD cone, {name: (Lc, Rc)} (:func:`block_factors`).
+    """
+
+    def __init__(self, variables, blocks):
+        self.variables, self.blocks = variables, blocks
+
+
+def _sym_pairs(k):
+    return [(i, j) for j in range(k) for i in range(j + 1)]
+
+
+class _Var:
+    """One LK matrix's coordinates: vec(X) = T x (column-major vec), T a 0/1 matrix given by two index lists."""
+
+    def __init__(self, name, shape, symmetric, offset):
+        self.name, (self.r, self.c), self.sym, self.offset = name, shape, symmetric, offset
+        if symmetric:
+            pairs = _sym_pairs(self.r)
+            self.p1 = np.array([i + j * self.r for i, j in pairs])
+            self.p2 = np.array([j + i * self.r for i, j in pairs])
+            self.off = np.array([i != j for i, j in pairs])
+        else:
+            self.p1 = np.arange(self.r * self.c)
+            self.p2, self.off = self.p1, np.zeros(self.r * self.c, bool)
+        self.size = len(self.p1)
+        self.sl = slice(offset, offset + self.size)
+
+    def mat(self, x):
+        """X (r × c) of its coordinates."""
+        v = np.zeros(self.r * self.c)
+        v[self.p1] = x
+        v[self.p2[self.off]] = x[self.off]
+        return v.reshape(self.c, self.r).T
+
+    def coords(self, G):
+        """Tᵀ vec(G): the coordinates' share of ⟨G, X⟩."""
+        v = G.T.reshape(-1)
+        return v[self.p1] + np.where(self.off, v[self.p2], 0.0)
+
+    def rows(self, M):
+        """Tᵀ M (rows of a matrix indexed by vec(X))."""
+        return M[self.p1] + self.off[:, None] * M[self.p2]
+
+
+def _unsvec(v, k):
+    """The symmetric matrix of Clarabel's svec (upper triangle column by column, off-diagonal × √2)."""
+    iu = np.triu_indices(k)
+    # svec order is column by column of the upper triangle: (i, j), i ≤ j, j outer
+    pairs = _sym_pairs(k)
+    ii = np.array([i for i, _ in pairs])
+    jj = np.array([j for _, j in pairs])
+    scale = np.where(ii == jj, 1.0, 1.0 / math.sqrt(2.0))
+    M = np.zeros((k, k))
+    M[ii, jj] = v * scale
+    M[jj, ii] = v * scale
+    del iu
+    return M
+
+
+class StructuredKKT:
+    """CVXOPT's G as an operator and a KKT solver (normal equations, Cholesky) built from a :class:`Structure`.
+
+    Parameters
+    ----------
+    data : ConicData
+        The SDP (nonnegative and PSD cones only).
+    structure : Structure
+        Its LK matrices' factors; every coordinate not in ``structure.variables`` is a dense column.
+
+    Raises
+    ------
+    ValueError
+        When the data has second-order cones or the structure does not match the data's PSD cones.
+    """
+
+    def __init__(self, data, structure: Structure):
+        import scipy.sparse as sp
+
+        self.p = data.A.shape[1]
+        self.vars = [_Var(*v) for v in structure.variables]
+        covered = np.zeros(self.p, bool)
+        for v in self.vars:
+            covered[v.sl] = True
+        self.dense = np.flatnonzero(~covered)
+        A = sp.csr_matrix(data.A)
+        nonneg, psd, r = [], [], 0
+        for kind, k in data.cones:
+            size = k * (k + 1) // 2 if kind == "psd" else k
+            if kind == "nonneg":
+                nonneg.append(np.arange(r, r + size))
+            elif kind == "psd":
+                psd.append((np.arange(r, r + size), k))
+            else:
+                raise ValueError("StructuredKKT: only nonnegative and PSD cones")
+            r += size
+        if len(psd) != len(structure.blocks):
+            raise ValueError("StructuredKKT: the structure's blocks are not the data's PSD cones")
+        nonneg = np.concatenate(nonneg) if nonneg else np.zeros(0, int)
+        self.ml = len(nonneg)
+        self.Gl = A[nonneg].toarray() if self.ml else np.zeros((0, self.p))
+        self.hl = data.b[nonneg]
+        self.ks = [k for _, k in psd]
+        self.blocks = []
+        hs = [self.hl]
+        Ad = A[:, self.dense].toarray() if len(self.dense) else None
+        for (rows, k), fac in zip(psd, structure.blocks):
+            C = [_unsvec(Ad[rows, j], k) for j in range(len(self.dense))] if Ad is not None else []
+            terms = []
+            for v in self.vars:
+                if v.name in fac:
+                    Lc, Rc = fac[v.name]
+                    terms.append((v, Lc, Rc, Lc.shape[1] // v.r))
+            self.blocks.append((k, terms, C))
+            hs.append(np.tril(_unsvec(data.b[rows], k)).T.reshape(-1))
+        self.h = np.concatenate(hs)
+        self.dims = {"l": self.ml, "q": [], "s": self.ks}
+        self.offsets = np.cumsum([self.ml] + [k * k for k in self.ks])
+        self.assembly_s = 0.0
+
+    # -- G as an operator -------------------------------------------------------------------------
+    def block_matrices(self, x, blocks=None):
+        """The symmetric matrices of G x in each PSD block (``blocks``: other factors of the same layout, e.g. the
+        scaled ones of :meth:`kktsolver`)."""
+        mats = {v.name: v.mat(x[v.sl]) for v in self.vars}
+        out = []
+        for k, terms, C in (self.blocks if blocks is None else blocks):
+            Y = np.zeros((k, k))
+            for v, Lc, Rc, T in terms:
+                LX = np.einsum("mti,ij->mtj", Lc.reshape(k, T, v.r), mats[v.name]).reshape(k, T * v.c)
+                Y += LX @ Rc.T
+            Y = 0.5 * (Y + Y.T)
+            for j, Cd in zip(self.dense, C):
+                Y += x[j] * Cd
+            out.append(Y)
+        return out
+
+    def matvec(self, x, blocks=None, Gl=None):
+        """G x in CVXOPT's layout (nonnegative rows, then each PSD block k × k column-major, lower triangle)."""
+        parts = [(self.Gl if Gl is None else Gl) @ x] + [np.tril(Y).T.reshape(-1) for Y in self.block_matrices(x, blocks)]
+        return np.concatenate(parts)
+
+    def rmatvec(self, z, blocks=None, Gl=None):
+        """Gᵀ z, z in CVXOPT's layout (each PSD block read from its lower triangle)."""
+        out = (self.Gl if Gl is None else Gl).T @ z[:self.ml]
+        for (k, terms, C), o in zip(self.blocks if blocks is None else blocks, self.offsets):
+            S = z[o:o + k * k].reshape(k, k).T
+            Y = np.tril(S) + np.tril(S, -1).T
+            for v, Lc, Rc, T in terms:
+                out[v.sl] += v.coords(self._grad(Y, Lc, Rc, T, v))
+            for j, Cd in zip(self.dense, C):
+                out[j] += np.sum(Y * Cd)
+        return out
+
+    @staticmethod
+    def _grad(Y, Lc, Rc, T, v):
+        """Σ_t L_tᵀ Y R_t (r × c): ⟨Y, sym(Σ_t L_t E_ij R_tᵀ)⟩ is its (i, j) entry."""
+        k = Lc.shape[0]
+        Ls = Lc.reshape(k, T, v.r).transpose(1, 0, 2).reshape(T * k, v.r)
+        YR = (Y @ Rc).reshape(k, T, v.c).transpose(1, 0, 2).reshape(T * k, v.c)
+        return Ls.T @ YR
+
+    def G(self, x, y, alpha=1.0, beta=0.0, trans="N"):
+        """CVXOPT's operator form of G: y := α G x + β y (``trans="T"``: α Gᵀ x + β y)."""
+        xv = np.array(x, float).reshape(-1)
+        yv = np.array(y, float).reshape(-1)
+        r = self.matvec(xv) if trans == "N" else self.rmatvec(xv)
+        yv = alpha * r + (beta * yv if beta else 0.0)
+        y[:] = _cvx_matrix(yv)
+
+    # -- the normal equations -----------------------------------------------------------------------
+    def hessian(self, Rs, d2):
+        """H = Gᵀ W⁻¹ W⁻ᵀ G from each PSD block's scaling factor R (W⁻ᵀ: X ↦ Rᵀ X R, CVXOPT's W['rti']) and the
+        nonnegative rows' weights d2 (1/d² of CVXOPT's W['d']). The factors are scaled first (Rᵀ L_t), as CVXOPT
+        scales G's columns: the Grams of the scaled factors keep H's rounding that of a Gram matrix, where
+        Z = R Rᵀ would square the scaling's condition number (10¹⁶ near the optimum)."""
+        H = (self.Gl.T * d2) @ self.Gl
+        acc = {}
+        nd = len(self.dense)
+        self.scaled = []
+        for (k, terms, C), R in zip(self.blocks, Rs):
+            SL = [R.T @ Lc for _, Lc, _, _ in terms]
+            SR = [R.T @ Rc for _, _, Rc, _ in terms]
+            self.scaled.append((k, [(v, a, b, T) for (v, _, _, T), a, b in zip(terms, SL, SR)],
+                                [R.T @ Cd @ R for Cd in C]))
+            for a, (va, _, _, Ta) in enumerate(terms):
+                for b in range(a, len(terms)):
+                    vb, _, _, Tb = terms[b]
+                    Hf = self._pair(va, SL[a], SR[a], Ta, vb, SL[b], SR[b], Tb)
+                    key = (va.name, vb.name)
+                    acc[key] = acc[key] + Hf if key in acc else Hf
+            if nd:
+                Cs = self.scaled[-1][2]
+                for i, Cd in enumerate(Cs):
+                    jd = self.dense[i]
+                    for i2 in range(i, nd):
+                        val = np.sum(Cd * Cs[i2])
+                        H[jd, self.dense[i2]] += val
+                        if i2 != i:
+                            H[self.dense[i2], jd] += val
+                    for (v, _, _, T), Ls, Rsc in zip(terms, SL, SR):
+                        g = v.coords(self._grad(Cd, Ls, Rsc, T, v))
+                        H[jd, v.sl] += g
+                        H[v.sl, jd] += g
+        byname = {v.name: v for v in self.vars}
+        for (na, nb), Hf in acc.items():
+            va, vb = byname[na], byname[nb]
+            Hb = vb.rows(va.rows(Hf).T).T
+            H[va.sl, vb.sl] += Hb
+            if na != nb:
+                H[vb.sl, va.sl] += Hb.T
+        return H
+
+    @staticmethod
+    def _pair(va, La, Ra, Ta, vb, Lb, Rb, Tb):
+        """The block of H between the unit matrices of va and vb (rows vec(E_ij), columns vec(E_kl)) in one PSD
+        block, from the Grams of the scaled factors (module docstring)."""
+        ra, ca, rb, cb = va.r, va.c, vb.r, vb.c
+        A = (Ra.T @ Lb).reshape(Ta, ca, Tb, rb)            # (R_tᵀ Z L'_u)_{jk}
+        B = (Rb.T @ La).reshape(Tb, cb, Ta, ra)            # (R'_uᵀ Z L_t)_{li}
+        C = (Ra.T @ Rb).reshape(Ta, ca, Tb, cb)            # (R_tᵀ Z R'_u)_{jl}
+        D = (Lb.T @ La).reshape(Tb, rb, Ta, ra)            # (L'_uᵀ Z L_t)_{ki}
+        A2 = A.transpose(1, 3, 0, 2).reshape(ca * rb, Ta * Tb)
+        B2 = B.transpose(1, 3, 2, 0).reshape(cb * ra, Ta * Tb)
+        H1 = (A2 @ B2.T).reshape(ca, rb, cb, ra).transpose(0, 3, 2, 1)      # [j, i, l, k]
+        C2 = C.transpose(1, 3, 0, 2).reshape(ca * cb, Ta * Tb)
+        D2 = D.transpose(1, 3, 2, 0).reshape(rb * ra, Ta * Tb)
+        H2 = (C2 @ D2.T).reshape(ca, cb, rb, ra).transpose(0, 3, 1, 2)      # [j, i, l, k]
+        return 0.5 * (H1 + H2).reshape(ca * ra, cb * rb)
+
+    def kktsolver(self, W):
+        """``conelp``'s kktsolver: factor H at the scaling W, return the solver of the KKT system."""
+        from cvxopt import lapack, matrix, misc
+
+        t0 = time.perf_counter()
+        Rs = [np.array(rti, float) for rti in W["rti"]]
+        d2 = np.array(W["di"], float).reshape(-1) ** 2 if self.ml else np.zeros(0)
+        Hm = matrix(self.hessian(Rs, d2))
+        # CVXOPT's LAPACK (the factor of its own chol solver): SciPy's OpenBLAS potrf took 0.35 s at order 465
+        # on this 2-core machine where this one takes 10 ms; a singular H raises ArithmeticError as CVXOPT's does
+        lapack.potrf(Hm)
+        self.assembly_s += time.perf_counter() - t0
+
+        blocks, Gl = self.scaled, self.Gl * np.sqrt(d2)[:, None]
+
+        def solve(x, y, z):
+            # as CVXOPT's chol: with Gs = W⁻ᵀG and bzs = W⁻ᵀ bz, H ux = bx + Gsᵀ bzs, and z := Gs ux − bzs (= W uz)
+            bzs = matrix(z)
+            misc.scale(bzs, W, trans="T", inverse="I")
+            bv = np.array(bzs, float).reshape(-1)
+            u = matrix(np.array(x, float).reshape(-1) + self.rmatvec(bv, blocks, Gl))
+            lapack.potrs(Hm, u)
+            x[:] = u
+            z[:] = matrix(self.matvec(np.array(u, float).reshape(-1), blocks, Gl) - bv)
+
+        return solve
+
+
+def _cvx_matrix(v):
+    from cvxopt import matrix
+
+    return matrix(np.ascontiguousarray(v, float))
