@@ -13,6 +13,7 @@ iterations); nothing here verifies.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from typing import NamedTuple
@@ -131,6 +132,7 @@ def solve_cvxopt(data, options=None, kkt=None) -> Raw:
     import cvxopt
 
     from .. import _defaults
+    from . import _kkt
 
     how = (kkt or os.environ.get(KKT_SETTING, "auto")).strip().lower()
     skkt = None
@@ -150,8 +152,9 @@ def solve_cvxopt(data, options=None, kkt=None) -> Raw:
     cvxopt.solvers.options.clear()
     cvxopt.solvers.options.update(opts)
     try:
-        sol = _native.call(cvxopt.solvers.conelp, cvxopt.matrix(np.asarray(data.c, float)),
-                           Gd, h, dims, kktsolver=kktsolver)
+        with (_kkt.one_blas_thread() if skkt is not None else contextlib.nullcontext()):
+            sol = _native.call(cvxopt.solvers.conelp, cvxopt.matrix(np.asarray(data.c, float)),
+                               Gd, h, dims, kktsolver=kktsolver)
     except (ArithmeticError, ValueError) as e:   # a singular KKT system (CVXOPT raises ArithmeticError)
         return Raw("solver_error", None, time.perf_counter() - t0, None, None, error=f"{e.__class__.__name__}: {str(e)[:200]}")
     finally:

@@ -16,6 +16,8 @@ dense columns. G itself is applied from the factors too (no dense G: the memory 
 """
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
 import time
 
@@ -244,6 +246,11 @@ class _Var:
             self.p2, self.off = self.p1, np.zeros(self.r * self.c, bool)
         self.size = len(self.p1)
         self.sl = slice(offset, offset + self.size)
+        # coordinate e is Σ w·E_ij over these (i, j, w): E_ij (+ E_ji for a symmetric matrix's off-diagonal entry)
+        i1, j1 = self.p1 % self.r, self.p1 // self.r
+        self.variants = [(i1, j1, np.ones(self.size))]
+        if symmetric:
+            self.variants.append((j1, i1, self.off.astype(float)))
 
     def mat(self, x):
         """X (r × c) of its coordinates."""
@@ -394,58 +401,61 @@ class StructuredKKT:
         scales G's columns: the Grams of the scaled factors keep H's rounding that of a Gram matrix, where
         Z = R Rᵀ would square the scaling's condition number (10¹⁶ near the optimum)."""
         H = (self.Gl.T * d2) @ self.Gl
-        acc = {}
+        grams = {}
         nd = len(self.dense)
         self.scaled = []
         for (k, terms, C), R in zip(self.blocks, Rs):
             SL = [R.T @ Lc for _, Lc, _, _ in terms]
             SR = [R.T @ Rc for _, _, Rc, _ in terms]
-            self.scaled.append((k, [(v, a, b, T) for (v, _, _, T), a, b in zip(terms, SL, SR)],
-                                [R.T @ Cd @ R for Cd in C]))
+            Cs = [R.T @ Cd @ R for Cd in C]
+            self.scaled.append((k, [(v, a, b, T) for (v, _, _, T), a, b in zip(terms, SL, SR)], Cs))
             for a, (va, _, _, Ta) in enumerate(terms):
                 for b in range(a, len(terms)):
                     vb, _, _, Tb = terms[b]
-                    Hf = self._pair(va, SL[a], SR[a], Ta, vb, SL[b], SR[b], Tb)
-                    key = (va.name, vb.name)
-                    acc[key] = acc[key] + Hf if key in acc else Hf
-            if nd:
-                Cs = self.scaled[-1][2]
-                for i, Cd in enumerate(Cs):
-                    jd = self.dense[i]
-                    for i2 in range(i, nd):
-                        val = np.sum(Cd * Cs[i2])
-                        H[jd, self.dense[i2]] += val
-                        if i2 != i:
-                            H[self.dense[i2], jd] += val
-                    for (v, _, _, T), Ls, Rsc in zip(terms, SL, SR):
-                        g = v.coords(self._grad(Cd, Ls, Rsc, T, v))
-                        H[jd, v.sl] += g
-                        H[v.sl, jd] += g
+                    g = grams.setdefault((va.name, vb.name), ([], [], [], []))
+                    ra, ca, rb, cb = va.r, va.c, vb.r, vb.c
+                    # s = (t, u): A_s[j, k] = (R_tᵀ Z L'_u)_jk, B_s[l, i] = (R'_uᵀ Z L_t)_li, C_s[j, l] = (R_tᵀ Z R'_u)_jl,
+                    # D_s[k, i] = (L'_uᵀ Z L_t)_ki (Z = R Rᵀ folded into the scaled factors)
+                    g[0].append((SR[a].T @ SL[b]).reshape(Ta, ca, Tb, rb).transpose(0, 2, 1, 3).reshape(-1, ca, rb))
+                    g[1].append((SR[b].T @ SL[a]).reshape(Tb, cb, Ta, ra).transpose(2, 0, 1, 3).reshape(-1, cb, ra))
+                    g[2].append((SR[a].T @ SR[b]).reshape(Ta, ca, Tb, cb).transpose(0, 2, 1, 3).reshape(-1, ca, cb))
+                    g[3].append((SL[b].T @ SL[a]).reshape(Tb, rb, Ta, ra).transpose(2, 0, 1, 3).reshape(-1, rb, ra))
+            for i, Cd in enumerate(Cs):
+                jd = self.dense[i]
+                for i2 in range(i, nd):
+                    val = np.sum(Cd * Cs[i2])
+                    H[jd, self.dense[i2]] += val
+                    if i2 != i:
+                        H[self.dense[i2], jd] += val
+                for (v, _, _, T), Ls, Rsc in zip(terms, SL, SR):
+                    gv = v.coords(self._grad(Cd, Ls, Rsc, T, v))
+                    H[jd, v.sl] += gv
+                    H[v.sl, jd] += gv
         byname = {v.name: v for v in self.vars}
-        for (na, nb), Hf in acc.items():
+        for (na, nb), g in grams.items():
             va, vb = byname[na], byname[nb]
-            Hb = vb.rows(va.rows(Hf).T).T
+            Hb = self._pair(va, vb, *(np.concatenate(x) for x in g))
             H[va.sl, vb.sl] += Hb
             if na != nb:
                 H[vb.sl, va.sl] += Hb.T
         return H
 
     @staticmethod
-    def _pair(va, La, Ra, Ta, vb, Lb, Rb, Tb):
-        """The block of H between the unit matrices of va and vb (rows vec(E_ij), columns vec(E_kl)) in one PSD
-        block, from the Grams of the scaled factors (module docstring)."""
-        ra, ca, rb, cb = va.r, va.c, vb.r, vb.c
-        A = (Ra.T @ Lb).reshape(Ta, ca, Tb, rb)            # (R_tᵀ Z L'_u)_{jk}
-        B = (Rb.T @ La).reshape(Tb, cb, Ta, ra)            # (R'_uᵀ Z L_t)_{li}
-        C = (Ra.T @ Rb).reshape(Ta, ca, Tb, cb)            # (R_tᵀ Z R'_u)_{jl}
-        D = (Lb.T @ La).reshape(Tb, rb, Ta, ra)            # (L'_uᵀ Z L_t)_{ki}
-        A2 = A.transpose(1, 3, 0, 2).reshape(ca * rb, Ta * Tb)
-        B2 = B.transpose(1, 3, 2, 0).reshape(cb * ra, Ta * Tb)
-        H1 = (A2 @ B2.T).reshape(ca, rb, cb, ra).transpose(0, 3, 2, 1)      # [j, i, l, k]
-        C2 = C.transpose(1, 3, 0, 2).reshape(ca * cb, Ta * Tb)
-        D2 = D.transpose(1, 3, 2, 0).reshape(rb * ra, Ta * Tb)
-        H2 = (C2 @ D2.T).reshape(ca, cb, rb, ra).transpose(0, 3, 1, 2)      # [j, i, l, k]
-        return 0.5 * (H1 + H2).reshape(ca * ra, cb * rb)
+    def _pair(va, vb, A, B, C, D):
+        """The block of H between the coordinates of va and vb, summed over every block and pair of terms s:
+        ½ Σ_s A_s[j, k] B_s[l, i] + C_s[j, l] D_s[k, i] at the unit matrices E_ij of va and E_kl of vb (module
+        docstring), as two matrix products over s, read off at each coordinate's (i, j) (and (j, i))."""
+        S, ca, rb = A.shape
+        cb, ra = B.shape[1:]
+        P1 = (A.transpose(1, 2, 0).reshape(ca * rb, S) @ B.reshape(S, cb * ra)).reshape(ca, rb, cb, ra)  # [j, k, l, i]
+        P2 = (C.transpose(1, 2, 0).reshape(ca * cb, S) @ D.reshape(S, rb * ra)).reshape(ca, cb, rb, ra)  # [j, l, k, i]
+        out = np.zeros((va.size, vb.size))
+        for i, j, w in va.variants:
+            for k, l, w2 in vb.variants:
+                ww = w[:, None] * w2[None, :]
+                J, I, K, L = j[:, None], i[:, None], k[None, :], l[None, :]
+                out += ww * (P1[J, K, L, I] + P2[J, L, K, I])
+        return 0.5 * out
 
     def kktsolver(self, W):
         """``conelp``'s kktsolver: factor H at the scaling W, return the solver of the KKT system."""
@@ -473,6 +483,29 @@ class StructuredKKT:
             z[:] = matrix(self.matvec(np.array(u, float).reshape(-1), blocks, Gl) - bv)
 
         return solve
+
+
+@functools.lru_cache(maxsize=1)
+def _controller():
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - a dependency; without it NumPy's BLAS keeps its threads
+        return None
+    return ThreadpoolController()
+
+
+def one_blas_thread():
+    """A context in which NumPy's BLAS runs on one thread, as CVXOPT's own BLAS does. The products here are small
+    (order ~100 by a few hundred) and many: on the 2-core machine under load 6, NumPy's two OpenBLAS threads made
+    one normal-matrix assembly at n = 16 (Wirtinger) take 1.1–1.5 s against 0.23–0.33 s on one thread (the
+    scaled factors' products alone 30 ms a block against 0.1 ms).
+
+    Returns
+    -------
+    context manager
+    """
+    c = _controller()
+    return contextlib.nullcontext() if c is None else c.limit(limits=1, user_api="blas")
 
 
 def _cvx_matrix(v):
