@@ -2,6 +2,10 @@
 
     python benchmarks/sdp_scale_measure.py --n 12 --condition paper --solvers CLARABEL,CVXOPT,SCS
 
+CVXOPT is the package's call (the size rule picks its KKT solver); CVXOPT_CHOL and CVXOPT_KKT force CVXOPT's own
+Cholesky KKT solver on a dense G and the structured one (jaxdelay/lmi/_kkt.py). ``--clarabel '{"max_iter": 2}'``
+times a few Clarabel iterations (a same-load baseline per iteration where the whole solve takes too long).
+
 Prints one JSON line per solver: seconds, iterations, peak RSS over the start of the solve (a 5 ms sampler),
 the objective and whether the exact verifier accepts the point (γ bumped as ``certify_values`` does).
 """
@@ -29,14 +33,19 @@ def main(argv=None):
     ap.add_argument("--solvers", default="CLARABEL,CVXOPT,SCS")
     ap.add_argument("--cvxopt", default="{}", help="CVXOPT options (JSON)")
     ap.add_argument("--scs", default="{}", help="SCS keywords (JSON: tighten, options)")
+    ap.add_argument("--clarabel", default="{}", help="Clarabel settings (JSON), e.g. {\"max_iter\": 2}")
     a = ap.parse_args(argv)
     plant, F, h, cond = scale_plant(a.n, a.condition)
     t0 = time.perf_counter()
     fg, data = analysis_data(plant, F, h, cond)
     build = time.perf_counter() - t0
     for name in a.solvers.split(","):
-        kw = {"CVXOPT": {"options": json.loads(a.cvxopt)}, "SCS": json.loads(a.scs)}.get(name, {})
-        if name == "CLARABEL_FAER":
+        kw = {"CVXOPT": {"options": json.loads(a.cvxopt)}, "SCS": json.loads(a.scs),
+              "CLARABEL": {"settings": json.loads(a.clarabel)}}.get(name, {})
+        if name in ("CVXOPT_CHOL", "CVXOPT_KKT"):
+            fn, kw = _backends.solve_cvxopt, {"options": json.loads(a.cvxopt),
+                                              "kkt": "chol" if name == "CVXOPT_CHOL" else "structured"}
+        elif name == "CLARABEL_FAER":
             fn, kw = _backends.solve_clarabel, {"settings": {"direct_solve_method": "faer"}}
         else:
             fn = {"CLARABEL": _backends.solve_clarabel, "CVXOPT": _backends.solve_cvxopt,
@@ -50,6 +59,7 @@ def main(argv=None):
                           "rows": data.A.shape[0], "cones": [k for kind, k in data.cones if kind == "psd"],
                           "build_s": round(build, 3), "wall_s": round(wall, 3), "solve_s": round(raw.solve_time, 3),
                           "iterations": raw.iterations, "status": raw.status, "peak_MiB": round(mem.peak / 2**20),
+                          "per_iteration_s": round(raw.solve_time / raw.iterations, 3) if raw.iterations else None,
                           "gamma_solver": None if raw.objective is None else float(np.sqrt(max(raw.objective, 0))),
                           "verified": ok, "gamma_cert": g}), flush=True)
 

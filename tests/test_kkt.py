@@ -104,7 +104,8 @@ def test_tracer_against_numpy():
 
     P0, X0 = rng.standard_normal((3, 3)), rng.standard_normal((3, 3))
     P0 = P0 + P0.T
-    fac = _kkt.trace_blocks(lambda lk, g2, ops: expr(lk["P"], lk["X"], ops), [("P", (3, 3), True), ("X", (3, 3), False)])
+    fac = _kkt.trace_blocks(lambda lk, g2, ops: expr(lk["P"], lk["X"], ops),
+                            [("P", (3, 3), True), ("X", (3, 3), False)])
     for (sign, ref), blk in zip(expr(P0, X0, NUMPY), fac):
         k = ref.shape[0]
         got = np.zeros((k, k))
@@ -147,3 +148,21 @@ def test_conditions_trace():
         if data is None:    # no conic data of this builder (cvxpy states it): nothing for CVXOPT here
             continue
         assert _backends.structured_kkt(data) is not None, name
+
+
+def test_setting_and_memory_estimate(monkeypatch):
+    """The KKT setting is checked (a one-line error naming it); with the structured solver CVXOPT's estimate has no
+    dense G, so it is far below the dense one for an SDP of many unknowns and large blocks."""
+    from jaxdelay.errors import InputError
+    from jaxdelay.lmi import _solvers
+
+    monkeypatch.setenv(_backends.KKT_SETTING, "dense")
+    with pytest.raises(InputError, match=_backends.KKT_SETTING):
+        _backends.kkt_setting()
+    monkeypatch.setenv(_backends.KKT_SETTING, "chol")
+    assert not _backends.uses_structured_kkt(10 ** 6)
+    monkeypatch.setenv(_backends.KKT_SETTING, "structured")
+    assert _backends.uses_structured_kkt(1)
+    cones = [("psd", 32), ("psd", 16), ("psd", 16), ("psd", 64)] + [("psd", 98)] * 4 + [("nonneg", 1)]
+    dense = _solvers.memory_estimate(1825, cones, "CVXOPT")
+    assert _solvers.memory_estimate(1825, cones, "CVXOPT", structured=True) < dense / 5

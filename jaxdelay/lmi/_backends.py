@@ -120,6 +120,33 @@ KKT_SETTING = "JAXDELAY_CVXOPT_KKT"
 :data:`jaxdelay._defaults.SDP_STRUCTURED_KKT_FROM` unknowns), ``structured`` or ``chol`` (CVXOPT's own)."""
 
 
+def kkt_setting() -> str:
+    """The KKT solver setting of CVXOPT (:data:`KKT_SETTING`: ``auto``, ``structured`` or ``chol``), checked.
+
+    Raises
+    ------
+    InputError
+        On any other value (field: the setting's name).
+    """
+    import os
+
+    from ..errors import InputError
+
+    v = os.environ.get(KKT_SETTING, "auto").strip().lower() or "auto"
+    if v not in ("auto", "structured", "chol"):
+        raise InputError(f"{KKT_SETTING} must be auto, structured or chol, got {v!r}", field=KKT_SETTING)
+    return v
+
+
+def uses_structured_kkt(unknowns: int, how: str | None = None) -> bool:
+    """Whether CVXOPT gets the structured KKT solver for an SDP of ``unknowns`` unknowns whose data carry factors
+    (``how``: the setting, default :func:`kkt_setting`)."""
+    from .. import _defaults
+
+    how = how or kkt_setting()
+    return how == "structured" or (how == "auto" and unknowns >= _defaults.SDP_STRUCTURED_KKT_FROM)
+
+
 def solve_cvxopt(data, options=None, kkt=None) -> Raw:
     """``cvxopt.solvers.conelp`` on ``data`` with the normal equations: from the LMIs' Kronecker factors
     (:mod:`._kkt`, G an operator) when the data carry them and ``kkt`` (default: the setting :data:`KKT_SETTING`)
@@ -127,17 +154,11 @@ def solve_cvxopt(data, options=None, kkt=None) -> Raw:
 
     A dense G is what CVXOPT's normal equations multiply anyway (each unknown of an analysis enters most
     entries of the large blocks); CVXOPT's sparse path is slower on it (measured)."""
-    import os
-
     import cvxopt
 
-    from .. import _defaults
     from . import _kkt
 
-    how = (kkt or os.environ.get(KKT_SETTING, "auto")).strip().lower()
-    skkt = None
-    if how == "structured" or (how == "auto" and data.A.shape[1] >= _defaults.SDP_STRUCTURED_KKT_FROM):
-        skkt = structured_kkt(data)
+    skkt = structured_kkt(data) if uses_structured_kkt(data.A.shape[1], kkt) else None
     if skkt is not None:
         Gd, h, dims, kktsolver = skkt.G, cvxopt.matrix(skkt.h), skkt.dims, skkt.kktsolver
     else:

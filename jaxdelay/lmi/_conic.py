@@ -23,6 +23,7 @@ from .. import _limits
 from ..errors import InputError
 from .conditions import Condition
 from .conditions._ops import NUMPY, Ops
+from . import _kkt
 from ._solvers import ConicData, check_memory
 
 
@@ -213,31 +214,42 @@ class FixedGainData:
 
     def structure(self, F, coef):
         """The Kronecker factors of :meth:`data`'s PSD blocks (:func:`jaxdelay.lmi._kkt.trace_blocks`), or None."""
-        from ._kkt import Structure, trace_blocks
-
         cond, nv = self.condition, self.plant.n_vertices
-        fac = trace_blocks(lambda lk, g2, ops: [(1.0, M) for _, M in cond.positive(lk, ops)] + [
+        fac = _kkt.trace_blocks(lambda lk, g2, ops: [(1.0, M) for _, M in cond.positive(lk, ops)] + [
             (-1.0, M) for i in range(nv) for _, M in cond.negative(self.plant.vertex(i), F, lk, coef, g2, ops=ops)],
             [(name, shp, sym) for name, shp, sym in self.vars])
-        return None if fac is None else Structure([v + (int(o),) for v, o in zip(self.vars, self.offsets)], fac)
+        return None if fac is None else _kkt.Structure([v + (int(o),) for v, o in zip(self.vars, self.offsets)], fac)
 
     def _rows(self, blocks, scaled: bool = False):
         """[(A, b, order)] of ``blocks(lk, γ², ops)`` = [(sign, matrix)] on the stack of unit points, each
         checked against the unstacked evaluation at the random point ``_probe``; None (and
         :attr:`stackable` False from then on) when the builder raises on stacks or the two disagree."""
+        if self.size >= BY_UNKNOWN_FROM:
+            # the stacks from the builder's traced factors (one outer product per LK matrix: Wirtinger at n = 16
+            # 18.8 s → 2.4 s), checked as every stack is; one LK matrix at a time where it does not trace or agree
+            out = self._checked(blocks, scaled, lambda: _kkt.unit_stacks(blocks, self.vars, self.size))
+            if out is not None:
+                return out
+        out = self._checked(blocks, scaled, lambda: self._by_unknown(blocks) if self.size >= BY_UNKNOWN_FROM
+                            else blocks(self.lk, self.g2, STACKED))
+        if out is None:
+            self.stackable = False
+        return out
+
+    def _checked(self, blocks, scaled, make):
+        """:meth:`_rows` of the stacks ``make()`` gives, or None when it raises, gives None or disagrees with the
+        unstacked evaluation at the probe."""
         try:
-            stacked = self._by_unknown(blocks) if self.size >= BY_UNKNOWN_FROM else blocks(self.lk, self.g2, STACKED)
+            stacked = make()
         except (ValueError, IndexError, TypeError):  # a builder that does not broadcast over stacks
             stacked = None
         ref = None if stacked is None else blocks(self._probe_mats, self._probe_g2, STACKED)  # 2-D: unstacked
         if stacked is None or len(stacked) != len(ref):
-            self.stackable = False
             return None
         out = []
         for (sign, M), (_, R) in zip(stacked, ref):
             M, R = np.asarray(M), np.asarray(R, float)
             if not self._agrees(M, R):
-                self.stackable = False
                 return None
             out.append(psd_rows(M, sign, self.eps, scaled))
         return out
@@ -343,8 +355,9 @@ def sdp_shape(plant, condition: Condition, h_max: float, d: float | None, *, ext
 
 
 def check_sdp_memory(plant, condition: Condition, h_max: float, d: float | None, what: str = "analysis", *, chain=None,
-                     extra_unknowns: int = 0, extra_order: int = 0) -> None:
+                     extra_unknowns: int = 0, extra_order: int = 0, structured: bool = False) -> None:
     """Refuse up front an SDP (:func:`sdp_shape`) whose solver memory estimate exceeds the budget
-    (:func:`jaxdelay.lmi._solvers.check_memory`: one line naming the setting, ``InputError``)."""
+    (:func:`jaxdelay.lmi._solvers.check_memory`: one line naming the setting, ``InputError``; ``structured``: the
+    SDP is this module's fixed-gain data, whose factors CVXOPT's structured KKT solver uses)."""
     unknowns, cones = sdp_shape(plant, condition, h_max, d, extra_unknowns=extra_unknowns, extra_order=extra_order)
-    check_memory(unknowns, cones, what, chain)
+    check_memory(unknowns, cones, what, chain, structured)

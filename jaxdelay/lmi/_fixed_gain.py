@@ -236,7 +236,7 @@ def analyze(system: System, controller, h_max: float | None = None, d: float | N
     plant, F, ctrl = resolve_controller(system, controller)
     cond, d, notes = resolve_condition(condition, ctrl["kind"] == "dof", d, d_min)
     check_sdp_size(plant, cond, h_max, d)
-    check_sdp_memory(plant, cond, h_max, d, "analysis", chain=chain)
+    check_sdp_memory(plant, cond, h_max, d, "analysis", chain=chain, structured=True)
     case = _Case(system, plant, F, ctrl, h_max, d, cond, chain, eps)
     t0 = time.perf_counter()
     out = case.solve(gamma)

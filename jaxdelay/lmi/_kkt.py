@@ -210,6 +210,69 @@ def trace_blocks(blocks, variables):
     return res
 
 
+def unit_stacks(blocks, variables, size):
+    """Each block of ``blocks`` at the zero point and every unit point of the coordinates (the stacks
+    :class:`~jaxdelay.lmi._conic.FixedGainData` builds by evaluating the builder on them), from the traced factors:
+    one outer product per LK matrix instead of the builder's products on a stack of unit points (Wirtinger at
+    n = 16: 1825 points of blocks of order 98). None when the builder does not trace.
+
+    Parameters
+    ----------
+    blocks : callable
+        ``blocks(lk, gamma2, ops)`` → [(sign, matrix)].
+    variables : list of (str, (int, int), bool)
+        (name, shape, symmetric) of the LK matrices, in coordinate order; γ² is the last coordinate.
+    size : int
+        The number of coordinates (the LK matrices' and γ²).
+
+    Returns
+    -------
+    list of (float, ndarray of shape (1 + size, k, k)) or None
+    """
+    from .conditions._ops import Ops
+
+    numpy_ops = Ops(np.block, lambda r, c: np.zeros((r, c)), lambda k: np.eye(k), lambda h: 1.0 / (h * h))
+    lk = {name: Lin.unknown(name, shp, sym) for name, shp, sym in variables}
+    try:
+        traced = blocks(lk, 0.0, trace_ops())
+        zero = {name: np.zeros(shp) for name, shp, _ in variables}
+        at0, at1 = blocks(zero, 0.0, numpy_ops), blocks(zero, 1.0, numpy_ops)
+    except (TypeError, ValueError, IndexError, AttributeError):
+        return None
+    if not (len(traced) == len(at0) == len(at1)) or not all(isinstance(M, Lin) for _, M in traced):
+        return None
+    vs, o = [], 0
+    for name, shp, sym in variables:
+        vs.append(_Var(name, shp, sym, o))
+        o += vs[-1].size
+    if o + 1 != size:
+        return None
+    out = []
+    for (sign, M), (_, M0), (_, M1) in zip(traced, at0, at1):
+        M0 = np.asarray(M0, float)
+        k = M0.shape[-1]
+        if M.shape != (k, k):
+            return None
+        fac = block_factors(-1.0, M)         # −sign·(−1) = +1: the builder's own matrix, no sign
+        full = np.empty((1 + size, k, k))
+        full[:] = M0
+        for v in vs:
+            if v.name not in fac:
+                continue
+            Lc, Rc = fac[v.name]
+            T = Lc.shape[1] // v.r
+            Lr = Lc.reshape(k, T, v.r).transpose(2, 0, 1).reshape(v.r * k, T)
+            Rr = Rc.reshape(k, T, v.c).transpose(1, 2, 0).reshape(T, v.c * k)
+            N = (Lr @ Rr).reshape(v.r, k, v.c, k)          # N[i, p, j, q] = (Σ_t L_t E_ij R_tᵀ)_pq
+            N = 0.5 * (N + N.transpose(0, 3, 2, 1))         # its symmetric part: the block (transposed terms moved)
+            rows = full[1 + v.offset:1 + v.offset + v.size]
+            for i, j, w in v.variants:
+                rows += w[:, None, None] * N[i, :, j, :]
+        full[-1] = M1
+        out.append((sign, full))
+    return out
+
+
 class Structure:
     """What :class:`StructuredKKT` needs beyond the conic data: the LK matrices' coordinates and every PSD block's
     factors, in the order of the data's PSD cones.
@@ -363,7 +426,8 @@ class StructuredKKT:
 
     def matvec(self, x, blocks=None, Gl=None):
         """G x in CVXOPT's layout (nonnegative rows, then each PSD block k × k column-major, lower triangle)."""
-        parts = [(self.Gl if Gl is None else Gl) @ x] + [np.tril(Y).T.reshape(-1) for Y in self.block_matrices(x, blocks)]
+        parts = [(self.Gl if Gl is None else Gl) @ x]
+        parts += [np.tril(Y).T.reshape(-1) for Y in self.block_matrices(x, blocks)]
         return np.concatenate(parts)
 
     def rmatvec(self, z, blocks=None, Gl=None):
@@ -414,8 +478,8 @@ class StructuredKKT:
                     vb, _, _, Tb = terms[b]
                     g = grams.setdefault((va.name, vb.name), ([], [], [], []))
                     ra, ca, rb, cb = va.r, va.c, vb.r, vb.c
-                    # s = (t, u): A_s[j, k] = (R_tᵀ Z L'_u)_jk, B_s[l, i] = (R'_uᵀ Z L_t)_li, C_s[j, l] = (R_tᵀ Z R'_u)_jl,
-                    # D_s[k, i] = (L'_uᵀ Z L_t)_ki (Z = R Rᵀ folded into the scaled factors)
+                    # s = (t, u): A_s[j, k] = (R_tᵀ Z L'_u)_jk, B_s[l, i] = (R'_uᵀ Z L_t)_li,
+                    # C_s[j, l] = (R_tᵀ Z R'_u)_jl, D_s[k, i] = (L'_uᵀ Z L_t)_ki (Z = R Rᵀ folded into the scaled factors)
                     g[0].append((SR[a].T @ SL[b]).reshape(Ta, ca, Tb, rb).transpose(0, 2, 1, 3).reshape(-1, ca, rb))
                     g[1].append((SR[b].T @ SL[a]).reshape(Tb, cb, Ta, ra).transpose(2, 0, 1, 3).reshape(-1, cb, ra))
                     g[2].append((SR[a].T @ SR[b]).reshape(Ta, ca, Tb, cb).transpose(0, 2, 1, 3).reshape(-1, ca, cb))

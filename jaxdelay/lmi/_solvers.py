@@ -214,15 +214,20 @@ def _cvxopt_installed() -> bool:
     return True
 
 
-def memory_estimate(unknowns: int, cones, solver: str) -> int:
+def memory_estimate(unknowns: int, cones, solver: str, structured: bool = False) -> int:
     """Bytes the solver holds at its peak for an SDP of ``unknowns`` unknowns and ``cones`` (("psd", k), ("nonneg",
     k), …). Clarabel: its KKT matrix and factor, 32 bytes per entry of each PSD block's dense k(k + 1)/2 square
     (values and indices, matrix and factor) and 16 per entry of A (dense in the large blocks). CVXOPT: G dense,
     k² rows per PSD block (two copies: G and its scaled copy) and the normal matrix, 8 bytes an entry. Checked
-    against measured peaks in docs/sdp-scale.md (n = 16 and 24 under the paper's condition)."""
+    against measured peaks in docs/sdp-scale.md (n = 16 and 24 under the paper's condition). CVXOPT with the
+    structured KKT solver (``structured``, :mod:`._kkt`: no dense G): the normal matrix four times (assembled,
+    CVXOPT's copy and factor, the products of its pairs) and ~50 vectors of the cones' k² entries (Wirtinger n = 16:
+    118 MiB, measured 102 MiB)."""
     tri = [k * (k + 1) // 2 if kind == "psd" else k for kind, k in cones]
     if solver == "CVXOPT":
         full = sum(k * k if kind == "psd" else k for kind, k in cones)
+        if structured:
+            return int(8 * (4 * unknowns * unknowns + 50 * full))
         return int(8 * (2 * full * unknowns + 2 * unknowns * unknowns))
     return int(32 * sum(t * t for (kind, _), t in zip(cones, tri) if kind == "psd") + 16 * sum(tri) * unknowns)
 
@@ -245,7 +250,7 @@ def memory_budget() -> int:
     return int(gb * 2 ** 30)
 
 
-def check_memory(unknowns: int, cones, what: str, chain=None) -> None:
+def check_memory(unknowns: int, cones, what: str, chain=None, structured: bool = False) -> None:
     """Refuse, before anything is built, an SDP whose solver would need more than the budget.
 
     Parameters
@@ -258,6 +263,9 @@ def check_memory(unknowns: int, cones, what: str, chain=None) -> None:
         What the SDP is, for the message ("analysis", "design step").
     chain : list of str, optional
         The solver chain (None: the default); the estimate is of the solver :func:`lead_solver` picks.
+    structured : bool
+        The SDP's data carry Kronecker factors (a fixed-gain analysis): CVXOPT's estimate is then the structured
+        KKT solver's where :func:`jaxdelay.lmi._backends.uses_structured_kkt` says it is used.
 
     Raises
     ------
@@ -266,10 +274,12 @@ def check_memory(unknowns: int, cones, what: str, chain=None) -> None:
     """
     lead = lead_solver(cones, list(chain) if chain else default_chain())
     solver = lead if lead in SIZED else "CLARABEL"
-    need, budget = memory_estimate(unknowns, cones, solver), memory_budget()
+    structured = structured and solver == "CVXOPT" and _backends.uses_structured_kkt(unknowns)
+    need, budget = memory_estimate(unknowns, cones, solver, structured), memory_budget()
     if need > budget:
         raise InputError(f"this {what} is an SDP of {unknowns} unknowns with PSD blocks up to order {largest_cone(cones)}: "
-                         f"{'CVXOPT' if solver == 'CVXOPT' else 'Clarabel'} would need about {need / 2 ** 30:.3g} GiB, "
+                         f"{'CVXOPT' if solver == 'CVXOPT' else 'Clarabel'}{' (structured KKT)' if structured else ''} "
+                         f"would need about {need / 2 ** 30:.3g} GiB, "
                          f"over the budget of {budget / 2 ** 30:.3g} GiB (set {MEMORY_SETTING} to raise it)",
                          field=MEMORY_SETTING)
 
