@@ -140,6 +140,14 @@ BY_UNKNOWN_FROM = 100
 9.5 → 9.1 ms, n = 12 95 → 74 ms, Wirtinger n = 4 (121) 20 → 20 ms, n = 8 352 → 237 ms, n = 16 38 → 11 s."""
 
 
+FACTOR_ROWS_FROM = 400
+"""Unknowns from which :class:`FixedGainData` writes its rows straight from the builder's traced factors
+(:func:`jaxdelay.lmi._kkt.svec_rows`; measured per data build, load 5–8: Wirtinger n = 8 (465 unknowns) 1.1 → 0.43 s,
+n = 16 (1825) 18.8 → see the report; paper n = 12 (235) 0.18 → 0.12 s). Below, the stacks as before: their rows equal
+those to rounding (1e-15 relative), and Clarabel's optimum of the two-sided Wirtinger SDP at n = 4 (183 unknowns)
+moved by 1.7e-5 relative under that rounding."""
+
+
 class FixedGainData:
     """The fixed-gain SDP of a condition, min γ² s.t. its positive blocks ⪰ εI and its negative blocks
     ⪯ −εI at every vertex (what :class:`~jaxdelay.lmi._builders.AnalysisProblem` states in cvxpy), as
@@ -224,16 +232,35 @@ class FixedGainData:
         """[(A, b, order)] of ``blocks(lk, γ², ops)`` = [(sign, matrix)] on the stack of unit points, each
         checked against the unstacked evaluation at the random point ``_probe``; None (and
         :attr:`stackable` False from then on) when the builder raises on stacks or the two disagree."""
-        if self.size >= BY_UNKNOWN_FROM:
-            # the stacks from the builder's traced factors (one outer product per LK matrix: Wirtinger at n = 16
-            # 18.8 s → 2.4 s), checked as every stack is; one LK matrix at a time where it does not trace or agree
-            out = self._checked(blocks, scaled, lambda: _kkt.unit_stacks(blocks, self.vars, self.size))
+        if self.size >= FACTOR_ROWS_FROM and not scaled:
+            # the rows from the builder's traced factors (no stack of unit points), checked at the probe as the stacks
+            # are; one LK matrix at a time where the builder does not trace or the rows disagree
+            out = self._checked_rows(blocks)
             if out is not None:
                 return out
         out = self._checked(blocks, scaled, lambda: self._by_unknown(blocks) if self.size >= BY_UNKNOWN_FROM
                             else blocks(self.lk, self.g2, STACKED))
         if out is None:
             self.stackable = False
+        return out
+
+    def _checked_rows(self, blocks):
+        """:func:`jaxdelay.lmi._kkt.svec_rows` of ``blocks``, or None when it gives None or its rows do not give the
+        unstacked evaluation at the probe (b − A x = svec(sign·M(x) − εI), to 1e-9 relative)."""
+        out = _kkt.svec_rows(blocks, self.vars, self.size, self.eps)
+        ref = None if out is None else blocks(self._probe_mats, self._probe_g2, STACKED)
+        if out is None or len(out) != len(ref):
+            return None
+        for (A, b, k), (sign, R) in zip(out, ref):
+            R = np.asarray(R, float)
+            if R.shape != (k, k):
+                return None
+            rk, sk = svec(k)
+            S = 0.5 * (R + R.T)
+            want = sign * S.T.reshape(-1)[rk] * sk - self.eps * np.eye(k).reshape(-1, order="F")[rk] * sk
+            got = b - A @ self._probe
+            if not np.allclose(got, want, rtol=1e-9, atol=1e-9 * (1.0 + np.abs(R).max())):
+                return None
         return out
 
     def _checked(self, blocks, scaled, make):

@@ -210,11 +210,12 @@ def trace_blocks(blocks, variables):
     return res
 
 
-def unit_stacks(blocks, variables, size):
-    """Each block of ``blocks`` at the zero point and every unit point of the coordinates (the stacks
-    :class:`~jaxdelay.lmi._conic.FixedGainData` builds by evaluating the builder on them), from the traced factors:
-    one outer product per LK matrix instead of the builder's products on a stack of unit points (Wirtinger at
-    n = 16: 1825 points of blocks of order 98). None when the builder does not trace.
+def svec_rows(blocks, variables, size, eps):
+    """Each block's conic rows (A, b, order) with b − A x = svec(sign·M(x) − εI), as
+    :func:`~jaxdelay.lmi._conic.psd_rows` makes them from the stack of unit points, but straight from the traced
+    factors: the svec entry (p, q) of the coordinate E_ij is ½ Σ_t L_t[p, i] R_t[q, j] + L_t[q, i] R_t[p, j], one
+    small product per row and LK matrix, with no stack of unit points (Wirtinger at n = 16: 1826 matrices of order
+    98 per block) to build, symmetrise and gather. None when the builder does not trace.
 
     Parameters
     ----------
@@ -224,10 +225,12 @@ def unit_stacks(blocks, variables, size):
         (name, shape, symmetric) of the LK matrices, in coordinate order; γ² is the last coordinate.
     size : int
         The number of coordinates (the LK matrices' and γ²).
+    eps : float
+        The margin ε.
 
     Returns
     -------
-    list of (float, ndarray of shape (1 + size, k, k)) or None
+    list of (ndarray, ndarray, int) or None
     """
     from .conditions._ops import Ops
 
@@ -249,27 +252,31 @@ def unit_stacks(blocks, variables, size):
         return None
     out = []
     for (sign, M), (_, M0), (_, M1) in zip(traced, at0, at1):
-        M0 = np.asarray(M0, float)
+        M0, M1 = np.asarray(M0, float), np.asarray(M1, float)
         k = M0.shape[-1]
-        if M.shape != (k, k):
+        if M.shape != (k, k) or M0.shape != (k, k):
             return None
+        pairs = _sym_pairs(k)
+        p = np.array([i for i, _ in pairs])
+        q = np.array([j for _, j in pairs])
+        sk = np.where(p == q, 1.0, math.sqrt(2.0))
+        cols = np.zeros((len(pairs), size))
         fac = block_factors(-1.0, M)         # −sign·(−1) = +1: the builder's own matrix, no sign
-        full = np.empty((1 + size, k, k))
-        full[:] = M0
         for v in vs:
             if v.name not in fac:
                 continue
             Lc, Rc = fac[v.name]
             T = Lc.shape[1] // v.r
-            Lr = Lc.reshape(k, T, v.r).transpose(2, 0, 1).reshape(v.r * k, T)
-            Rr = Rc.reshape(k, T, v.c).transpose(1, 2, 0).reshape(T, v.c * k)
-            N = (Lr @ Rr).reshape(v.r, k, v.c, k)          # N[i, p, j, q] = (Σ_t L_t E_ij R_tᵀ)_pq
-            N = 0.5 * (N + N.transpose(0, 3, 2, 1))         # its symmetric part: the block (transposed terms moved)
-            rows = full[1 + v.offset:1 + v.offset + v.size]
+            Lp, Lq = Lc[p].reshape(-1, T, v.r), Lc[q].reshape(-1, T, v.r)
+            Rp, Rq = Rc[p].reshape(-1, T, v.c), Rc[q].reshape(-1, T, v.c)
+            X = 0.5 * (Lp.transpose(0, 2, 1) @ Rq + Lq.transpose(0, 2, 1) @ Rp)      # [(p, q), i, j]
             for i, j, w in v.variants:
-                rows += w[:, None, None] * N[i, :, j, :]
-        full[-1] = M1
-        out.append((sign, full))
+                cols[:, v.sl] += w * X[:, i, j]
+        S0, S1 = 0.5 * (M0 + M0.T), 0.5 * (M1 + M1.T)
+        base = S0[p, q] * sk
+        cols[:, -1] = (S1 - S0)[p, q]
+        cols *= sk[:, None]
+        out.append((-sign * cols, sign * base - eps * np.where(p == q, 1.0, 0.0), k))
     return out
 
 
