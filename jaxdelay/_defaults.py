@@ -16,9 +16,13 @@ DESIGN_MAX_H_RTOL = 1e-2
 """design_max_h (``design --largest-hmax``): the same for a design, whose probes are whole designs (tens of
 SDPs each), so the bracket is ten times wider; the result says which width it reached."""
 
-SDP_STRUCTURED_KKT_FROM = 0
+SDP_STRUCTURED_KKT_FROM = 200
 """Unknowns from which CVXOPT's normal equations are formed from the LMIs' Kronecker factors
-(``jaxdelay.lmi._kkt``) instead of its own Cholesky KKT solver on a dense G (``jaxdelay.lmi._backends.solve_cvxopt``)."""
+(``jaxdelay.lmi._kkt``) instead of its own Cholesky KKT solver on a dense G (``jaxdelay.lmi._backends.solve_cvxopt``).
+Measured (one process per size, both solvers twice on the same data, load 4–6): paper n = 8 (109 unknowns) 0.15 s
+against 0.24 s structured, n = 10 (166) 0.22 against 0.21, n = 12 (235) 1.47 against 0.82–1.12, n = 16 (409) 4.0
+against 1.5; Wirtinger n = 4 (121) 0.39 against 0.62–0.84, n = 6 (265) 1.5–2.2 against 1.0–1.2. Below the cut the
+structured solver's Python per iteration costs more than CVXOPT's dense products of a small G."""
 
 SDP_CVXOPT_FROM_CONE = 30
 """The SDP solver by problem size (``jaxdelay.lmi._solvers.lead_solver``): an SDP whose largest PSD block has
