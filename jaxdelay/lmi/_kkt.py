@@ -341,8 +341,6 @@ class _Var:
 
 def _unsvec(v, k):
     """The symmetric matrix of Clarabel's svec (upper triangle column by column, off-diagonal × √2)."""
-    iu = np.triu_indices(k)
-    # svec order is column by column of the upper triangle: (i, j), i ≤ j, j outer
     pairs = _sym_pairs(k)
     ii = np.array([i for i, _ in pairs])
     jj = np.array([j for _, j in pairs])
@@ -350,7 +348,6 @@ def _unsvec(v, k):
     M = np.zeros((k, k))
     M[ii, jj] = v * scale
     M[jj, ii] = v * scale
-    del iu
     return M
 
 
