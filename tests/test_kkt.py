@@ -166,3 +166,16 @@ def test_setting_and_memory_estimate(monkeypatch):
     cones = [("psd", 32), ("psd", 16), ("psd", 16), ("psd", 64)] + [("psd", 98)] * 4 + [("nonneg", 1)]
     dense = _solvers.memory_estimate(1825, cones, "CVXOPT")
     assert _solvers.memory_estimate(1825, cones, "CVXOPT", structured=True) < dense / 5
+
+
+def test_bad_kkt_setting_is_refused_up_front(monkeypatch):
+    """A bad JAXDELAY_CVXOPT_KKT stops an analysis before any solve, with the setting named (not a silent solver
+    error and a fallback)."""
+    from jaxdelay.errors import InputError
+    from jaxdelay.lmi.analysis import analyze
+    from benchmarks.sections.scale import scale_plant
+
+    plant, F, h, _ = scale_plant(2, "paper")
+    monkeypatch.setenv(_backends.KKT_SETTING, "fast")
+    with pytest.raises(InputError, match=_backends.KKT_SETTING):
+        analyze(plant, F, h)

@@ -270,11 +270,13 @@ def check_memory(unknowns: int, cones, what: str, chain=None, structured: bool =
     Raises
     ------
     InputError
-        One line with the estimate, the budget and the setting that raises it (field :data:`MEMORY_SETTING`).
+        One line with the estimate, the budget and the setting that raises it (field :data:`MEMORY_SETTING`);
+        a bad value of the solver or KKT setting (:data:`SOLVER_SETTING`, ``JAXDELAY_CVXOPT_KKT``).
     """
     lead = lead_solver(cones, list(chain) if chain else default_chain())
     solver = lead if lead in SIZED else "CLARABEL"
-    structured = structured and solver == "CVXOPT" and _backends.uses_structured_kkt(unknowns)
+    how = _backends.kkt_setting()   # checked here, before anything is built (a bad value is a one-line error)
+    structured = structured and solver == "CVXOPT" and _backends.uses_structured_kkt(unknowns, how)
     need, budget = memory_estimate(unknowns, cones, solver, structured), memory_budget()
     if need > budget:
         raise InputError(f"this {what} is an SDP of {unknowns} unknowns with PSD blocks up to order {largest_cone(cones)}: "
