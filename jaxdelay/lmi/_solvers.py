@@ -220,14 +220,15 @@ def memory_estimate(unknowns: int, cones, solver: str, structured: bool = False)
     (values and indices, matrix and factor) and 16 per entry of A (dense in the large blocks). CVXOPT: G dense,
     k² rows per PSD block (two copies: G and its scaled copy) and the normal matrix, 8 bytes an entry. Checked
     against measured peaks in docs/sdp-scale.md (n = 16 and 24 under the paper's condition). CVXOPT with the
-    structured KKT solver (``structured``, :mod:`._kkt`: no dense G): the normal matrix four times (assembled,
-    CVXOPT's copy and factor, the products of its pairs) and ~50 vectors of the cones' k² entries (Wirtinger n = 16:
-    118 MiB, measured 102 MiB)."""
+    structured KKT solver (``structured``, :mod:`._kkt`: no dense G): the normal matrix five times (assembled,
+    CVXOPT's copy and factor, the Gram products of its pairs of LK matrices) and ~50 vectors of the cones' k²
+    entries (measured over the start of the solve: Wirtinger n = 16 102 MiB against 143 estimated, n = 24 640 MiB
+    against 673)."""
     tri = [k * (k + 1) // 2 if kind == "psd" else k for kind, k in cones]
     if solver == "CVXOPT":
         full = sum(k * k if kind == "psd" else k for kind, k in cones)
         if structured:
-            return int(8 * (4 * unknowns * unknowns + 50 * full))
+            return int(8 * (5 * unknowns * unknowns + 50 * full))
         return int(8 * (2 * full * unknowns + 2 * unknowns * unknowns))
     return int(32 * sum(t * t for (kind, _), t in zip(cones, tri) if kind == "psd") + 16 * sum(tri) * unknowns)
 
