@@ -217,7 +217,8 @@ class FixedGainData:
         cones.append(("nonneg", 1))
         c = np.zeros(self.size)
         c[-1] = 1.0
-        return ConicData(c, sp.csc_matrix(np.concatenate(rows_A)), np.concatenate(b), cones,
+        A = sp.vstack([sp.csr_matrix(R) for R in rows_A], format="csc")   # block by block: no dense copy of A
+        return ConicData(c, A, np.concatenate(b), cones,
                          None if scaled else (lambda: self.structure(F, coef)))
 
     def structure(self, F, coef):

@@ -22,6 +22,7 @@ import math
 import time
 
 import numpy as np
+import scipy.sparse as sp
 
 
 class Lin:
@@ -276,7 +277,9 @@ def svec_rows(blocks, variables, size, eps):
         base = S0[p, q] * sk
         cols[:, -1] = (S1 - S0)[p, q]
         cols *= sk[:, None]
-        out.append((-sign * cols, sign * base - eps * np.where(p == q, 1.0, 0.0), k))
+        # sparse at once: the dense columns of every block at a time would be the data build's peak (n = 32 under
+        # wirtinger: 7233 unknowns by 87 000 rows, 5 GiB, and its concatenation as much again)
+        out.append((sp.csr_matrix(-sign * cols), sign * base - eps * np.where(p == q, 1.0, 0.0), k))
     return out
 
 
