@@ -55,6 +55,8 @@ RAYLEIGH_TOL = 1e-4    # |Re ρ| ≤ this·|ρ|: the Rayleigh quotient is on the
 SETTLED = 1e-9         # last Newton step relative to (ω, h): the polish converged
 MOVED = 1e-3           # the polish may move (ω, h) by this much relative, not more (no jump to another crossing)
 POLISH = 2             # crossing candidates polished: the smallest delays
+VALS_MIN_N = 8         # from this n (outside jit/vmap, below SWEEP_MIN_N) the pencil's eigenvalues go without vectors
+VALS_CAP = 8           # real negative eigenvalues of the pencil checked by an n×n eigenproblem each (more: vectors)
 GEMM_MAX = 8           # up to this n the pencil is two GEMMs with basis()'s (n², n⁴) maps; above, gathers (O(n⁴))
 
 
@@ -238,7 +240,13 @@ def _margin_one(A, Ah, newton: int):
     A1 = jnp.where(hurwitz, A0, -jnp.eye(A.shape[-1], dtype=A.dtype))   # keep the pencil regular
     lam, X = lapack.eig(pencil(A1, Ah0))
     w, h, ok = _candidates(A1, Ah0, lam, X)
-    # polish only the smallest crossing delays: the eigenproblem orders them to ~1e-10 already
+    margin, omega, confirmed = _settle(A, Ah, A1, Ah0, w, h, ok, hurwitz, newton)
+    return jnp.where(finite, margin, jnp.nan), jnp.where(finite, omega, jnp.nan), finite & confirmed, ev0
+
+
+def _settle(A, Ah, A1, Ah0, w, h, ok, hurwitz, newton: int):
+    """(margin, ω, confirmed) from crossing candidates (ω, h, ok): the smallest delays polished."""
+    sg = jax.lax.stop_gradient
     _, top = jax.lax.top_k(-jnp.where(ok, h, jnp.inf), min(POLISH, h.shape[-1]))
     w, h, ok = w[top], h[top], ok[top]
     w_in, h_in = jnp.where(ok, w, 1.0), jnp.where(ok, h, 1.0)
@@ -252,8 +260,70 @@ def _margin_one(A, Ah, newton: int):
     margin = jnp.where(none, jnp.inf, h_out)
     margin = jnp.where(hurwitz, margin, 0.0)
     omega = jnp.where(hurwitz & ~none, w_p[k], jnp.nan)
-    confirmed = ~hurwitz | none | settled[k]
-    return jnp.where(finite, margin, jnp.nan), jnp.where(finite, omega, jnp.nan), finite & confirmed, ev0
+    return margin, omega, ~hurwitz | none | settled[k]
+
+
+def _candidates_vals(A, Ah, lam, cap: int):
+    """Crossing candidates (ω, h, ok) (cap,) from the pencil's eigenvalues alone, and whether at most
+    ``cap`` of them are real and negative (else the eigenvector path must decide).
+
+    For each real negative λ, z = (1 + jτ)/(jτ − 1) and the eigenvalue μ of A + zA_h nearest the
+    imaginary axis gives ω = Im μ; a true crossing has Re μ ≈ 0, a spurious pair μ_i + conj(μ_j) = 0
+    (i ≠ j) has none on the axis (the test :func:`_candidates` applies to the Rayleigh quotient).
+    """
+    cdt = complex_dtype(A.dtype)
+    real_neg = (lam.real < 0) & (jnp.abs(lam.imag) <= REAL_TOL * jnp.abs(lam))
+    few = jnp.sum(real_neg) <= cap
+    # the real negative ones first (their order does not matter: all of them are kept when few)
+    _, pick = jax.lax.top_k(real_neg.astype(A.dtype), cap)
+    real_neg, lam = real_neg[pick], lam[pick]
+    tau = jnp.sqrt(jnp.where(real_neg, -lam.real, 1.0))
+    t = (1j * tau).astype(cdt)
+    z = (t + 1) / (t - 1)
+    mu = lapack.eigvals(A.astype(cdt) + z[:, None, None] * Ah.astype(cdt))            # (cap, n)
+    rho = jnp.take_along_axis(mu, jnp.argmin(jnp.abs(mu.real), axis=-1)[:, None], -1)[:, 0]
+    on_axis = jnp.abs(rho.real) <= RAYLEIGH_TOL * jnp.abs(rho)
+    w = rho.imag
+    z = jnp.where(w < 0, jnp.conj(z), z)
+    w = jnp.abs(w)
+    theta = jnp.mod(-jnp.angle(z), 2 * jnp.pi)
+    ok = real_neg & on_axis & (w > 0) & (theta > 0)
+    h = jnp.where(ok, theta / jnp.where(ok, w, 1.0), jnp.inf)
+    return w, h, ok, few
+
+
+def _margin_vals_one(A, Ah, newton: int, cap: int):
+    """(margin, ω, confirmed, conclusive) of one system from the pencil's eigenvalues without vectors
+    (:func:`_candidates_vals`); not conclusive where more than ``cap`` eigenvalues are real negative."""
+    finite = jnp.all(jnp.isfinite(A)) & jnp.all(jnp.isfinite(Ah))
+    A0, Ah0 = (jnp.where(finite, x, 0.0) for x in (A, Ah))
+    hurwitz = jnp.max(lapack.eigvals(A0 + Ah0).real) < 0
+    A1 = jnp.where(hurwitz, A0, -jnp.eye(A.shape[-1], dtype=A.dtype))
+    w, h, ok, few = _candidates_vals(A1, Ah0, lapack.eigvals(pencil(A1, Ah0)), cap)
+    margin, omega, confirmed = _settle(A0, Ah0, A1, Ah0, w, h, ok, hurwitz, newton)
+    return (jnp.where(finite, margin, jnp.nan), jnp.where(finite, omega, jnp.nan), finite & confirmed,
+            ~finite | ~hurwitz | few)
+
+
+@partial(jax.jit, static_argnames=("newton", "cap", "chunk"))
+def _vals_batched(A, Ah, newton, cap, chunk):
+    """Flat batch → margin, ω, confirmed, conclusive (B,) of :func:`_margin_vals_one`."""
+    return chunked_map(lambda a, b: _margin_vals_one(a, b, newton, cap), (A, Ah), chunk)
+
+
+def _valued(A, Ah, newton: int, chunk: int):
+    """:func:`_margin_batched`'s (margin, ω, confirmed) of a flat batch from the pencil's eigenvalues;
+    the systems with more than ``VALS_CAP`` real negative ones run the eigenvector path."""
+    n = A.shape[-1]
+    m, w, ok, good = _vals_batched(A, Ah, newton, min(VALS_CAP, n * n), chunk)
+    bad = np.flatnonzero(~np.asarray(good))
+    if bad.size:
+        size = _padded(bad.size)
+        pick = jnp.asarray(np.concatenate([bad, np.full(size - bad.size, bad[0])]))
+        m2, w2, ok2 = _margin_batched(A[pick], Ah[pick], newton, chunk)
+        k = pick[:bad.size]
+        m, w, ok = m.at[k].set(m2[:bad.size]), w.at[k].set(w2[:bad.size]), ok.at[k].set(ok2[:bad.size])
+    return m, w, ok
 
 
 @partial(jax.jit, static_argnames=("newton", "chunk"))
@@ -358,6 +428,10 @@ def delay_margin(A, Ah, *, newton: int = DEFAULT_NEWTON, chunk: int | None = Non
         m, w, ok = (x.reshape(batch) for x in _swept(A.reshape((-1, n, n)), Ah.reshape((-1, n, n)), int(newton)))
         return (m, w, ok) if return_details else m
     chunk = int(chunk) if chunk else _default_chunk(n)
+    if VALS_MIN_N <= n < SWEEP_MIN_N and A.size and not traced:
+        flat = (A.reshape((-1, n, n)), Ah.reshape((-1, n, n)))
+        m, w, ok = (x.reshape(batch) for x in _valued(*flat, int(newton), chunk))
+        return (m, w, ok) if return_details else m
     m, w, ok = _margin_cached(A, Ah, newton=int(newton), chunk=chunk)
     return (m, w, ok) if return_details else m
 
