@@ -27,8 +27,11 @@ det(jωI − A − A_h e^{−jωh}) = 0 in (ω, h) polish it to machine precisio
 crossing delay: the loop is stable for every constant delay in [0, margin) (a retarded equation's
 roots move continuously with h and enter the right half-plane only through the imaginary axis).
 
-From n = 12 (outside ``jit``) the crossings come first from a sweep of θ over the n×n eigenvalues of
-A + A_h e^{−jθ} (:func:`_sweep_one`), and the pencil runs only for the systems the sweep cannot decide.
+From n = 8 to 11 (outside ``jit``) the pencil's eigenvalues are computed without vectors, and each
+real negative one is checked by the n×n eigenvalues of A + zA_h instead of the Rayleigh quotient
+(:func:`_candidates_vals`; more than ``VALS_CAP`` of them: the eigenvectors). From n = 12 (outside
+``jit``) the crossings come first from a sweep of θ over the n×n eigenvalues of A + A_h e^{−jθ}
+(:func:`_sweep_one`), and the pencil runs only for the systems the sweep cannot decide.
 
 Reference: J. Chen, G. Gu, C. N. Nett, "A new method for computing delay margins for stability of
 linear delay systems", Systems & Control Letters 26 (1995) 107–117 (the 2n² pencil and
@@ -390,6 +393,14 @@ def delay_margin(A, Ah, *, newton: int = DEFAULT_NEWTON, chunk: int | None = Non
     float32 gives about 1e-6 and may misclassify eigenvalues close to the real axis.
     The eigenproblem is LAPACK ``geev`` on the CPU; on GPUs see :func:`rightmost_roots` (non-symmetric
     ``eig``); the rest runs on any device.
+
+    From n = ``VALS_MIN_N`` = 8 to 11, outside ``jit``/``vmap``/``grad``, the n²×n² eigenproblem runs
+    without eigenvectors (about half its work): each of its real negative eigenvalues λ gives z on the
+    unit circle, and the eigenvalue of A + zA_h nearest the imaginary axis gives ω (a true crossing
+    has it on the axis, a spurious pair does not), the test the Rayleigh quotient makes otherwise. A
+    system with more than ``VALS_CAP`` = 8 real negative eigenvalues runs the eigenvector path. The
+    crossings are polished as before: the same margins to about 1e-14 relative on the test systems
+    (``tests/test_batched_margin_vals.py``).
 
     From n = ``SWEEP_MIN_N`` = 12, outside ``jit``/``vmap``/``grad`` (values known), the crossings
     come first from a sweep of θ ∈ [0, π] over the n×n eigenvalues of A + A_h e^{−jθ} (65 complex
