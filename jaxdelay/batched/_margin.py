@@ -394,8 +394,8 @@ def delay_margin(A, Ah, *, newton: int = DEFAULT_NEWTON, chunk: int | None = Non
     The eigenproblem is LAPACK ``geev`` on the CPU; on GPUs see :func:`rightmost_roots` (non-symmetric
     ``eig``); the rest runs on any device.
 
-    From n = ``VALS_MIN_N`` = 8 to 11, outside ``jit``/``vmap``/``grad``, the n²×n² eigenproblem runs
-    without eigenvectors (about half its work): each of its real negative eigenvalues λ gives z on the
+    From n = ``VALS_MIN_N`` = 8 to 11, outside ``jit``/``vmap``/``grad`` (and for the systems the sweep
+    below does not decide), the n²×n² eigenproblem runs without eigenvectors (about half its work): each of its real negative eigenvalues λ gives z on the
     unit circle, and the eigenvalue of A + zA_h nearest the imaginary axis gives ω (a true crossing
     has it on the axis, a spurious pair does not), the test the Rayleigh quotient makes otherwise. A
     system with more than ``VALS_CAP`` = 8 real negative eigenvalues runs the eigenvector path. The
@@ -560,7 +560,7 @@ def _sweep_batched(A, Ah, newton, steps, chunk):
 
 def _swept(A, Ah, newton: int):
     """:func:`_margin_batched`'s (margin, ω, confirmed) of a flat batch by the sweep; the systems it
-    does not decide run the pencil."""
+    does not decide run the pencil (from its eigenvalues, :func:`_valued`)."""
     n = A.shape[-1]
     chunk = chunk_size(16 * (SWEEP + 1) * n * n * (6 + SWEEP_SUB))
     m, w, good = _sweep_batched(A, Ah, newton, SWEEP, chunk)
@@ -569,7 +569,7 @@ def _swept(A, Ah, newton: int):
     if bad.size:
         size = _padded(bad.size)
         pick = jnp.asarray(np.concatenate([bad, np.full(size - bad.size, bad[0])]))
-        m2, w2, ok2 = _margin_batched(A[pick], Ah[pick], newton, _default_chunk(n))
+        m2, w2, ok2 = _valued(A[pick], Ah[pick], newton, _default_chunk(n))
         k = pick[:bad.size]
         m, w, ok = m.at[k].set(m2[:bad.size]), w.at[k].set(w2[:bad.size]), ok.at[k].set(ok2[:bad.size])
     return m, w, ok
