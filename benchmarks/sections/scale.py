@@ -103,8 +103,12 @@ def _rss() -> int:
         return 0
 
 
-WIRTINGER_MAX_N = 16   # at 16: 90 s to build the data and 258 s of CVXOPT here (1825 unknowns, four blocks of order 98)
+WIRTINGER_MAX_N = 24   # its SDPs grow as ~n^6: 1825 unknowns and four blocks of order 98 at 16 (Wirtinger_N16_NOTE)
 BASELINE_MAX_N = {"paper": 32, "wirtinger": 12}   # beyond, the baseline's Clarabel solve takes over 20 minutes here
+# Above BASELINE_MAX_N and up to here, the baseline is Clarabel stopped after BASELINE_CAP_ITERATIONS iterations and
+# reported per iteration, with its cap (never as a full time); beyond, one of its iterations takes over 20 minutes here
+CAPPED_BASELINE_MAX_N = {"paper": 32, "wirtinger": 16}
+BASELINE_CAP_ITERATIONS = 2
 DESIGN_ORDERS = (8, 16)
 
 
@@ -114,9 +118,11 @@ def _orders(sizes, quick):
     return [4, 8] if quick else [4, 8, 12, 16]
 
 
-def _baseline(plant, F, h_max, cond):
-    """(wall s, status, γ certified or None, peak bytes, γ solver, Clarabel's own s) of the cvxpy statement solved
-    by Clarabel (the wall time is cvxpy's solve: canonicalisation and Clarabel, not the verification after it)."""
+def _baseline(plant, F, h_max, cond, max_iter=None):
+    """(wall s, status, γ certified or None, peak bytes, γ solver, Clarabel's own s, its iterations) of the cvxpy
+    statement solved by Clarabel (the wall time is cvxpy's solve: canonicalisation and Clarabel, not the
+    verification after it); ``max_iter`` stops Clarabel after that many iterations (a capped baseline: its point
+    is not verified, its γ is None)."""
     import cvxpy as cp
 
     from jaxdelay.certificate import sof_controller
@@ -124,23 +130,41 @@ def _baseline(plant, F, h_max, cond):
     from jaxdelay.lmi._certify import certify_values
 
     prob = AnalysisProblem(plant, cond)
+    kw = {} if max_iter is None else {"max_iter": int(max_iter)}
+    iters = None
     with PeakRSS() as mem:
         t0 = time.perf_counter()
         problem = prob._loaded(F, h_max, None)
         try:
-            problem.solve(solver=cp.CLARABEL)
+            problem.solve(solver=cp.CLARABEL, **kw)
             status = problem.status
-            solver_s = problem.solver_stats.solve_time
+            solver_s, iters = problem.solver_stats.solve_time, problem.solver_stats.num_iters
         except cp.error.SolverError as e:
             status, solver_s = f"solver_error: {str(e)[:60]}", None
         wall = time.perf_counter() - t0
+    if max_iter is not None:
+        return wall, f"stopped after {iters} iterations (cap {max_iter})", None, mem.peak, None, solver_s, iters
     vals = prob._read(F).values()
     cert = None
     if vals.get("gamma2") is not None:
         cert = certify_values(plant, sof_controller(F), vals, h_max, None, None, cond)[0]
     g = vals.get("gamma2")
     return (wall, status, None if cert is None else cert.gamma, mem.peak, None if g is None else float(np.sqrt(max(g, 0))),
-            solver_s)
+            solver_s, iters)
+
+
+_CAPPED = {}   # (n, condition, h_max) -> a capped baseline already run (the sweep's top column is the analysis SDP)
+
+
+def _capped_baseline(n, condition, plant, F, h_max, cond):
+    key = (n, condition, float(h_max))
+    if key not in _CAPPED:
+        _CAPPED[key] = _baseline(plant, F, h_max, cond, BASELINE_CAP_ITERATIONS)
+    return _CAPPED[key]
+
+
+def _per_iteration(solver_s, iterations):
+    return solver_s / iterations if solver_s and iterations else None
 
 
 def _analysis_rows(orders, condition):
@@ -153,17 +177,33 @@ def _analysis_rows(orders, condition):
             r = analyze(plant, F, h_max, condition=cond)
             wall = time.perf_counter() - t0
         lead = r.attempts[0] if r.attempts else None
+        capped = None
         if n <= BASELINE_MAX_N[condition]:
-            bw, bstatus, bgamma, bpeak, bg_solver, bsolver_s = _baseline(plant, F, h_max, cond)
+            bw, bstatus, bgamma, bpeak, bg_solver, bsolver_s, bits = _baseline(plant, F, h_max, cond)
+        elif n <= CAPPED_BASELINE_MAX_N[condition]:
+            capped = BASELINE_CAP_ITERATIONS
+            bw, bstatus, bgamma, bpeak, bg_solver, bsolver_s, bits = _capped_baseline(n, condition, plant, F, h_max,
+                                                                                      cond)
         else:
-            bw, bstatus, bgamma, bpeak, bg_solver, bsolver_s = None, "not run (over BASELINE_MAX_N)", None, 0, None, None
+            bw, bstatus, bgamma, bpeak, bg_solver, bsolver_s, bits = (None, "not run (over CAPPED_BASELINE_MAX_N)",
+                                                                      None, 0, None, None, None)
         solver_s = sum(a.solve_time for a in r.attempts if math.isfinite(a.solve_time))
-        yield {"function": f"analysis {condition}", "size": n, "jax_s": wall, "loop_s": bw,
+        it_s = _per_iteration(lead.solve_time if lead else None, lead.iterations if lead else None)
+        bit_s = _per_iteration(bsolver_s, bits)
+        row = {"function": f"analysis {condition}", "size": n, "jax_s": wall, "loop_s": None if capped else bw,
                "solver": lead.solver if lead else None, "iterations": lead.iterations if lead else None,
-               "solves": len(r.attempts), "solver_s": solver_s, "baseline_solver_s": bsolver_s, "peak_MiB": mem.peak / 2 ** 20, "baseline_peak_MiB": bpeak / 2 ** 20,
-               "certified": r.certified, "gamma": r.gamma, "baseline_status": bstatus, "baseline_gamma": bgamma, "baseline_gamma_solver": bg_solver,
+               "solves": len(r.attempts), "solver_s": solver_s, "baseline_solver_s": bsolver_s,
+               "baseline_iterations": bits, "per_iteration_s": it_s, "baseline_per_iteration_s": bit_s,
+               "baseline_capped_iterations": capped, "baseline_capped_wall_s": bw if capped else None,
+               "peak_MiB": mem.peak / 2 ** 20, "baseline_peak_MiB": bpeak / 2 ** 20,
+               "certified": r.certified, "gamma": r.gamma, "baseline_status": bstatus, "baseline_gamma": bgamma,
+               "baseline_gamma_solver": bg_solver,
                "note": _note(lead, r, mem.peak, bw, bstatus, bgamma, bpeak) + f"; solver s {solver_s:.3g}"
-                       + ("" if bsolver_s is None else f" vs {bsolver_s:.3g}")}
+                       + ("" if bsolver_s is None else f" vs {bsolver_s:.3g}")
+                       + ("" if not (it_s and bit_s) else
+                          f"; per iteration {it_s:.3g} s vs Clarabel's {bit_s:.3g} s ({bit_s / it_s:.1f}×"
+                          + (f", Clarabel capped at {capped} iterations)" if capped else ")"))}
+        yield row
 
 
 def _note(lead, r, peak, bw, bstatus, bgamma, bpeak) -> str:
@@ -171,6 +211,8 @@ def _note(lead, r, peak, bw, bstatus, bgamma, bpeak) -> str:
     out = f"{lead.solver if lead else '-'} {lead.iterations if lead else '-'} it, {cert(r.gamma)}, {peak / 2 ** 20:.0f} MiB"
     if bw is None:
         return out + f"; baseline {bstatus}"
+    if bstatus.startswith("stopped"):
+        return out + f"; baseline Clarabel/cvxpy {bstatus}: a per-iteration figure, not a full solve, {bpeak / 2 ** 20:.0f} MiB"
     return out + f"; baseline Clarabel/cvxpy {bstatus}, {cert(bgamma)}, {bpeak / 2 ** 20:.0f} MiB"
 
 def growth(rows, lo=8, hi=24):
@@ -183,8 +225,80 @@ def growth(rows, lo=8, hi=24):
     return fit("jax_s"), fit("loop_s")
 
 
+SWEEP_COLUMNS = 10
+SWEEP_GAMMAS = (0.5, 1.0, 2.0)
+SWEEP_SPAN = 0.6   # h_max from 0.4·h to h (0.12…0.3): below, Wirtinger's columns on Clarabel end inaccurate and
+                   # analyze's chain re-solves them up to 14 times (n = 4, h_max = 0.03: 27 s against 1.4 s at 0.3)
+# the sweep's baseline runs its 10 SDPs up to here (paper n = 16: ~42 s each; Wirtinger n = 12: over 2 min each);
+# beyond, one column's Clarabel capped at BASELINE_CAP_ITERATIONS iterations, reported per iteration
+SWEEP_BASELINE_MAX_N = {"paper": 16, "wirtinger": 8}
+SWEEP_MAX_N = 16   # the sweep's orders (its Wirtinger columns at 24 take minutes each)
+
+
+def _sweep_rows(orders, condition):
+    """The package's ``run_sweep`` of the order-n plant's zero gain over ``SWEEP_COLUMNS`` h_max columns against
+    the same SDPs stated in cvxpy and solved by Clarabel in a loop."""
+    import tempfile
+
+    from jaxdelay._system import system_to_toml
+    from jaxdelay.sweep import run_sweep, spec_from_dict
+    from jaxdelay.sweep.screens import screen_grid
+
+    for n in orders:
+        plant, F, h_top, cond = scale_plant(n, condition)
+        hs = [h_top * (1 - SWEEP_SPAN * i / (SWEEP_COLUMNS - 1)) for i in reversed(range(SWEEP_COLUMNS))]
+        with tempfile.TemporaryDirectory() as tmp:
+            with open(os.path.join(tmp, "plant.toml"), "w") as f:
+                f.write(system_to_toml(plant))
+            spec = spec_from_dict({"name": f"scale{n}", "system": "plant.toml", "controller": "sof",
+                                   "gain": F.tolist(), "condition": "corollary1" if condition == "paper" else condition,
+                                   "grid": {"h_max": hs, "gamma": list(SWEEP_GAMMAS)}}, "<scale sweep>", base=tmp)
+            t0 = time.perf_counter()
+            screen_grid(spec)   # untimed: the screens' compilation for this shape (a first run's cost)
+            warm = time.perf_counter() - t0
+            with PeakRSS() as mem:
+                t0 = time.perf_counter()
+                summary = run_sweep(spec, os.path.join(tmp, "out"), workers=1, progress=False, plot=False)
+                wall = time.perf_counter() - t0
+        counts = summary.counts
+        capped = None if n <= SWEEP_BASELINE_MAX_N[condition] else BASELINE_CAP_ITERATIONS
+        base = []
+        peak = 0
+        for h in (hs if capped is None else hs[-1:]):
+            b = _baseline(plant, F, h, cond) if capped is None else _capped_baseline(n, condition, plant, F, h, cond)
+            base.append(b)
+            peak = max(peak, b[3])
+        bwall = sum(b[0] for b in base)   # cvxpy's solves (canonicalisation and Clarabel), the verifications apart
+        bsolver = sum(b[5] or 0 for b in base)
+        bits = sum(b[6] or 0 for b in base)
+        bcert = sum(b[2] is not None for b in base) if capped is None else None
+        bit_s = _per_iteration(bsolver, bits)
+        if capped is None:
+            base_note = (f"baseline: {len(base)} cvxpy/Clarabel solves in a loop, {bcert} of {len(base)} columns "
+                         f"certified, {peak / 2 ** 20:.0f} MiB")
+        else:
+            base_note = (f"baseline: one column (h_max = {hs[-1]:.3g}) on Clarabel stopped after {bits} iterations "
+                         f"(cap {capped}): {bit_s:.3g} s an iteration, a per-iteration figure, not a sweep time, "
+                         f"{peak / 2 ** 20:.0f} MiB")
+        yield {"function": f"sweep {condition} ({SWEEP_COLUMNS} columns)", "size": n, "jax_s": wall,
+               "loop_s": bwall if capped is None else None, "solves": summary.sdp_solves,
+               "sdp_columns": summary.sdp_columns, "screened_points": summary.screened_points,
+               "points": summary.n_points, "counts": counts, "certified": counts.get("certified", 0),
+               "baseline_certified_columns": bcert, "baseline_solver_s": bsolver, "baseline_iterations": bits,
+               "baseline_per_iteration_s": bit_s, "baseline_capped_iterations": capped,
+               "baseline_capped_wall_s": bwall if capped else None,
+               "peak_MiB": mem.peak / 2 ** 20, "baseline_peak_MiB": peak / 2 ** 20,
+               "note": f"run_sweep (serial, in this process): {summary.n_points} points, {counts.get('certified', 0)} "
+                       f"certified, {counts.get('infeasible', 0)} infeasible, {counts.get('not_certified', 0)} "
+                       f"not certified, {counts.get('error', 0)} error; {summary.sdp_columns} SDP columns, "
+                       f"{summary.sdp_solves} solver calls, {summary.screened_points} points by the screen, "
+                       f"monotone pass {summary.monotone}, {mem.peak / 2 ** 20:.0f} MiB (screens' first call "
+                       f"{warm:.3g} s, untimed); " + base_note}
+
+
 DESIGN_CAP_SETTING = "JAXDELAY_BENCH_DESIGN_CAP_S"   # seconds the Clarabel design baseline may run (default 900)
-PARTS_SETTING = "JAXDELAY_BENCH_SCALE_PARTS"       # comma list of paper, design, wirtinger (default: all three)
+PARTS_SETTING = "JAXDELAY_BENCH_SCALE_PARTS"       # comma list of PARTS (default: all)
+PARTS = ("paper", "design", "sweep", "wirtinger")
 
 
 def _design_problem(n):
@@ -317,10 +431,10 @@ def run(sizes, quick):
 
 def _parts() -> set:
     v = os.environ.get(PARTS_SETTING, "").strip()
-    parts = {x.strip() for x in v.split(",") if x.strip()} if v else {"paper", "design", "wirtinger"}
-    bad = parts - {"paper", "design", "wirtinger"}
+    parts = {x.strip() for x in v.split(",") if x.strip()} if v else set(PARTS)
+    bad = parts - set(PARTS)
     if bad:
-        raise ValueError(f"{PARTS_SETTING}: unknown part(s) {sorted(bad)} (paper, design, wirtinger)")
+        raise ValueError(f"{PARTS_SETTING}: unknown part(s) {sorted(bad)} ({', '.join(PARTS)})")
     return parts
 
 
@@ -343,30 +457,44 @@ def _run(sizes, quick):
                                                              f"baseline k = {kb:.2f} (jax s / loop s hold k)"}
         if condition == "paper" and "design" in parts:   # the designs before Wirtinger's long rows
             yield from _design_rows(design)
+        if "sweep" in parts:
+            yield from _sweep_rows([n for n in orders if n <= (cap or math.inf) and n <= SWEEP_MAX_N], condition)
 
 
 def markdown(rows) -> str:
-    """The section's table: the package against the baseline, with solver seconds, iterations, memory and γ."""
+    """The section's table: the package against the baseline, with solver seconds, iterations, memory and γ; a
+    baseline capped at a few Clarabel iterations gives a per-iteration ratio, marked so, in place of a time ratio."""
     f = lambda x, spec=".3g": "-" if x is None else format(x, spec)
     out = ["| row | n | package s | its solver s | solver, iterations | peak MiB | baseline s | Clarabel s | "
-           "peak MiB | baseline / package | certified γ (package / baseline) |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "peak MiB | s an iteration (package / Clarabel) | baseline / package | certified γ (package / baseline) |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if r["function"].startswith("growth"):
             out.append(f"| {r['function']} | {r['size']} | k = {f(r['jax_s'], '.2f')} | | | | k = {f(r['loop_s'], '.2f')} "
-                       f"| | | | |")
+                       f"| | | | | |")
             continue
         ratio = r["loop_s"] / r["jax_s"] if r.get("loop_s") and r.get("jax_s") else None
+        ratio_s = f(ratio, ".1f")
+        it, bit, cap = r.get("per_iteration_s"), r.get("baseline_per_iteration_s"), r.get("baseline_capped_iterations")
+        if ratio is None and it and bit:
+            ratio_s = f"{bit / it:.1f} an iteration (Clarabel capped at {cap} it.)"
+        base_s = f(r.get("loop_s")) if not cap else f"capped: {f(r.get('baseline_capped_wall_s'))} for {cap} it."
         solver = "" if r.get("solver") is None else f"{r['solver']}, {r.get('iterations')}"
+        gammas = (f"{f(r.get('gamma'), '.6g')} / {f(r.get('baseline_gamma'), '.6g')}" if "gamma" in r else
+                  f"{r.get('certified')} points / {f(r.get('baseline_certified_columns'))} columns")
         out.append(f"| {r['function']} | {r['size']} | {f(r['jax_s'])} | {f(r.get('solver_s'))} | {solver} | "
-                   f"{f(r.get('peak_MiB'), '.0f')} | {f(r.get('loop_s'))} | {f(r.get('baseline_solver_s'))} | "
-                   f"{f(r.get('baseline_peak_MiB'), '.0f') if r.get('loop_s') else '-'} | {f(ratio, '.1f')} | "
-                   f"{f(r.get('gamma'), '.6g')} / {f(r.get('baseline_gamma'), '.6g')} |")
-    notes = [f"- {r['function']}, n = {r['size']}: {r['note']}" for r in rows if r["function"].startswith("design")]
+                   f"{f(r.get('peak_MiB'), '.0f')} | {base_s} | {f(r.get('baseline_solver_s'))} | "
+                   f"{f(r.get('baseline_peak_MiB'), '.0f') if r.get('baseline_solver_s') or r.get('loop_s') else '-'} | "
+                   f"{f(it)} / {f(bit)} | {ratio_s} | {gammas} |")
+    notes = [f"- {r['function']}, n = {r['size']}: {r['note']}" for r in rows
+             if r["function"].startswith(("design", "sweep"))]
     out += [""] + notes if notes else []
     out += ["", "Package: `analyze` (the size rule's solver on conic data, then the exact verifier; its solver's own "
-                "seconds apart) or `design` with the size rule. Baseline: the same SDP stated in cvxpy, solved by "
-                "Clarabel through cvxpy (its wall: canonicalisation and solve; its point verified after, untimed), "
-                "or the same design with `JAXDELAY_SDP_SOLVER=clarabel`. Peak MiB: resident memory over the start "
-                "of each, sampled every 5 ms. γ: certified by the exact verifier, `-` when not."]
+                "seconds apart), `design` with the size rule, or `run_sweep` (serial). Baseline: the same SDP stated "
+                "in cvxpy, solved by Clarabel through cvxpy (its wall: canonicalisation and solve; its point verified "
+                "after, untimed), the sweep's SDPs in a loop, or the same design with `JAXDELAY_SDP_SOLVER=clarabel`. "
+                "A capped baseline (Clarabel stopped after a few iterations, its point not used) is a per-iteration "
+                "figure, never a full time. Peak MiB: resident memory over the start of each, sampled every 5 ms. "
+                "γ: certified by the exact verifier, `-` when not; sweep rows: certified grid points (package) and "
+                "certified columns (baseline)."]
     return "\n".join(out)
