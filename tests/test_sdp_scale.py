@@ -241,6 +241,19 @@ def test_bench_growth_exponent_and_table():
     assert "| analysis paper | 24 |" in table and "k = 3.00" in table and "k = 5.00" in table
 
 
+def test_bench_capped_baseline_is_a_per_iteration_ratio():
+    """A baseline stopped after a few Clarabel iterations is shown per iteration with its cap, never as a time ratio."""
+    from benchmarks.sections import scale
+
+    row = {"function": "analysis wirtinger", "size": 16, "jax_s": 45.0, "loop_s": None, "solver": "CVXOPT",
+           "iterations": 27, "solver_s": 13.5, "per_iteration_s": 0.5, "baseline_per_iteration_s": 200.0,
+           "baseline_capped_iterations": 2, "baseline_capped_wall_s": 480.0, "baseline_solver_s": 400.0,
+           "gamma": 0.73, "baseline_gamma": None}
+    line = [x for x in scale.markdown([row]).splitlines() if x.startswith("| analysis wirtinger")][0]
+    assert "400.0 an iteration (Clarabel capped at 2 it.)" in line and "capped: 480 for 2 it." in line
+    assert scale._per_iteration(400.0, 2) == 200.0 and scale._per_iteration(None, 2) is None
+
+
 # ------------------------------------------------------------------------------------------ the design at large n
 
 def test_screen_batches_shrink_above_order_8():

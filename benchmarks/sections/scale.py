@@ -1,21 +1,34 @@
-"""Bench section ``scale`` (issue 28): the fixed-gain analysis SDP at plant orders up to 24 and the default SOF design.
+"""Bench section ``scale`` (issue 28): the fixed-gain analysis SDP at plant orders up to 32, a 10-column sweep
+and the default SOF design, each against the same work stated in cvxpy and solved by Clarabel in the same run.
 
 Rows ``analysis <condition>`` (plant order n in ``size``): ``jax s`` is the wall time of the package's
 ``analyze`` (the solver the size rule picks, :func:`jaxdelay.lmi._solvers.lead_solver`, on conic data, and
-the exact verifier; ``solver_s`` the solvers' own seconds), ``loop s`` the baseline a user would write: the same SDP stated in cvxpy
-(``AnalysisProblem.problem``) solved by Clarabel through cvxpy, its point then verified the same way;
-``loop/jax`` the ratio. Extra keys: the solver and its iterations, the peak resident memory of each over
-the start of its solve (MiB, sampled), γ of each and whether the exact verifier accepted it. Rows
-``growth`` fit time ∝ n^k by least squares on log–log over the orders 8…24 present (``jax s``/``loop s``
-hold k). Rows ``design SOF`` (n = 8 and 16 unless ``--sizes`` says otherwise): the default design
-(``Descent()``, after the untimed compilation of its screens for the shape) with the size rule, against the same
-design with ``JAXDELAY_SDP_SOLVER=clarabel`` in a child process stopped after ``$JAXDELAY_BENCH_DESIGN_CAP_S``
-seconds (default 900; then its last descent γ, float-checked and not certified, is what it is compared with).
+the exact verifier; ``solver_s`` the solvers' own seconds), ``loop s`` the baseline a user would write: the same
+SDP stated in cvxpy (``AnalysisProblem.problem``) solved by Clarabel through cvxpy, its point then verified the
+same way; ``loop/jax`` the ratio. Above :data:`BASELINE_MAX_N` (where that solve takes over 20 minutes here) and
+up to :data:`CAPPED_BASELINE_MAX_N`, the baseline is Clarabel stopped after :data:`BASELINE_CAP_ITERATIONS`
+iterations: ``loop s`` is then None and the row compares seconds per interior-point iteration (its solver's
+own seconds over its iterations, both sides), labelled as capped, never as a full time. Extra keys: the solver
+and its iterations, the peak resident memory of each over the start of its solve (MiB, sampled), γ of each and
+whether the exact verifier accepted it. Rows ``growth`` fit time ∝ n^k by least squares on log–log over the
+orders 8…24 present (``jax s``/``loop s`` hold k).
+
+Rows ``sweep <condition> (10 columns)`` (orders ≤ :data:`SWEEP_MAX_N`): what ``jaxdelay sweep`` does for a
+fixed gain at that order: :func:`jaxdelay.sweep.run_sweep` (serial, in this process, after an untimed first
+call of its screens for the shape) of the zero gain over :data:`SWEEP_COLUMNS` h_max columns 0.12…0.3 and the
+γ values :data:`SWEEP_GAMMAS` (one ``analyze`` per column that the screen leaves, then the monotone pass),
+against the same 10 SDPs in cvxpy on Clarabel in a loop; certified grid points (package) and certified columns
+(baseline). Above :data:`SWEEP_BASELINE_MAX_N` the baseline is one column capped as above (per iteration).
+
+Rows ``design SOF`` (n = 8 and 16 unless ``--sizes`` says otherwise): the default design (``Descent()``,
+after the untimed compilation of its screens for the shape) with the size rule, against the same design with
+``JAXDELAY_SDP_SOLVER=clarabel`` in a child process stopped after ``$JAXDELAY_BENCH_DESIGN_CAP_S`` seconds
+(default 900; then its last descent γ, float-checked and not certified, is what it is compared with).
 
 Orders: ``--quick`` 4, 8; default 4, 8, 12, 16; ``--sizes 4,8,12,16,24`` (plant orders, every value ≤ 64) runs
-those; Wirtinger up to :data:`WIRTINGER_MAX_N` (its SDPs grow as ~n^6), the baseline up to
-:data:`BASELINE_MAX_N`. ``$JAXDELAY_BENCH_SCALE_PARTS``: a comma list of ``paper``, ``design``, ``wirtinger``
-(default all). ``$JAXDELAY_BENCH_ROWS``: a file that receives each row as a JSON line as it comes. Run it alone:
+those; Wirtinger up to :data:`WIRTINGER_MAX_N` (its SDPs grow as ~n^6). ``$JAXDELAY_BENCH_SCALE_PARTS``: a
+comma list of ``paper``, ``design``, ``sweep`` (under both conditions), ``wirtinger`` (default all).
+``$JAXDELAY_BENCH_ROWS``: a file that receives each row as a JSON line as it comes. Run it alone:
 ``jaxdelay bench --section scale --sizes 4,8,12,16,24``.
 """
 from __future__ import annotations
@@ -27,8 +40,8 @@ import time
 
 import numpy as np
 
-TITLE = ("SDP scale (issue 28): analysis at n = 4…24 and the default SOF design at n = 8, 16, the package's solver "
-         "choice vs Clarabel")
+TITLE = ("SDP scale (issue 28): analysis at n = 4…32, a 10-column sweep and the default SOF design at n = 8, 16, "
+         "the package's solver choice vs Clarabel")
 
 
 def scale_plant(n: int, condition: str = "paper", seed: int = 0):
@@ -103,7 +116,10 @@ def _rss() -> int:
         return 0
 
 
-WIRTINGER_MAX_N = 24   # its SDPs grow as ~n^6: 1825 unknowns and four blocks of order 98 at 16 (Wirtinger_N16_NOTE)
+# Wirtinger's SDPs grow as ~n^6: at 16, 1825 unknowns and four blocks of order 98, 45 s for the package's analyze
+# here (data, 27 CVXOPT iterations at 0.50 s with the structured KKT solver, verification; 951 MiB peak RSS);
+# at 24 (run only when --sizes asks) 640 MiB of CVXOPT's normal matrices
+WIRTINGER_MAX_N = 24
 BASELINE_MAX_N = {"paper": 32, "wirtinger": 12}   # beyond, the baseline's Clarabel solve takes over 20 minutes here
 # Above BASELINE_MAX_N and up to here, the baseline is Clarabel stopped after BASELINE_CAP_ITERATIONS iterations and
 # reported per iteration, with its cap (never as a full time); beyond, one of its iterations takes over 20 minutes here
