@@ -164,15 +164,7 @@ def _candidates(A, Ah, lam, X):
     V = (T @ jnp.concatenate([X[:ns], X[ns:] / t[None, :]], axis=0)).T.reshape((-1, n, n))   # x = [v_s; t v_a]
     M = A.astype(cdt) + z[:, None, None] * Ah.astype(cdt)
     rho = jnp.sum(jnp.conj(V) * (M @ V), axis=(-2, -1)) / jnp.sum(jnp.abs(V) ** 2, axis=(-2, -1))
-    on_axis = jnp.abs(rho.real) <= RAYLEIGH_TOL * jnp.abs(rho)
-    w = rho.imag
-    # ω < 0 is the mirror crossing (−ω, z̄): same delay
-    z = jnp.where(w < 0, jnp.conj(z), z)
-    w = jnp.abs(w)
-    theta = jnp.mod(-jnp.angle(z), 2 * jnp.pi)
-    ok = real_neg & on_axis & (w > 0) & (theta > 0)
-    h = jnp.where(ok, theta / jnp.where(ok, w, 1.0), jnp.inf)
-    return w, h, ok
+    return _crossings(z, rho, real_neg)
 
 
 def _newton_step(A, Ah, w, h):
@@ -285,14 +277,7 @@ def _candidates_vals(A, Ah, lam, cap: int):
     z = (t + 1) / (t - 1)
     mu = lapack.eigvals(A.astype(cdt) + z[:, None, None] * Ah.astype(cdt))            # (cap, n)
     rho = jnp.take_along_axis(mu, jnp.argmin(jnp.abs(mu.real), axis=-1)[:, None], -1)[:, 0]
-    on_axis = jnp.abs(rho.real) <= RAYLEIGH_TOL * jnp.abs(rho)
-    w = rho.imag
-    z = jnp.where(w < 0, jnp.conj(z), z)
-    w = jnp.abs(w)
-    theta = jnp.mod(-jnp.angle(z), 2 * jnp.pi)
-    ok = real_neg & on_axis & (w > 0) & (theta > 0)
-    h = jnp.where(ok, theta / jnp.where(ok, w, 1.0), jnp.inf)
-    return w, h, ok, few
+    return _crossings(z, rho, real_neg) + (few,)
 
 
 def _margin_vals_one(A, Ah, newton: int, cap: int):
@@ -573,3 +558,17 @@ def _swept(A, Ah, newton: int):
         k = pick[:bad.size]
         m, w, ok = m.at[k].set(m2[:bad.size]), w.at[k].set(w2[:bad.size]), ok.at[k].set(ok2[:bad.size])
     return m, w, ok
+
+
+def _crossings(z, rho, real_neg):
+    """(ω, h, ok) of the candidate crossings: z on the unit circle and ρ the eigenvalue of A + zA_h (or its Rayleigh
+    quotient) that should lie on the imaginary axis; ok where it does (to :data:`RAYLEIGH_TOL`) at ω > 0 and θ > 0."""
+    on_axis = jnp.abs(rho.real) <= RAYLEIGH_TOL * jnp.abs(rho)
+    w = rho.imag
+    # ω < 0 is the mirror crossing (−ω, z̄): same delay
+    z = jnp.where(w < 0, jnp.conj(z), z)
+    w = jnp.abs(w)
+    theta = jnp.mod(-jnp.angle(z), 2 * jnp.pi)
+    ok = real_neg & on_axis & (w > 0) & (theta > 0)
+    h = jnp.where(ok, theta / jnp.where(ok, w, 1.0), jnp.inf)
+    return w, h, ok

@@ -128,13 +128,24 @@ def kkt_setting() -> str:
     InputError
         On any other value (field: the setting's name).
     """
+    return checked_choice(KKT_SETTING, ("auto", "structured", "chol"))
+
+
+def checked_choice(name: str, choices: tuple[str, ...]) -> str:
+    """The environment setting ``name`` (lower case; unset or empty: ``choices[0]``), one of ``choices``.
+
+    Raises
+    ------
+    InputError
+        On any other value (field: ``name``), in one line that lists the choices.
+    """
     import os
 
     from ..errors import InputError
 
-    v = os.environ.get(KKT_SETTING, "auto").strip().lower() or "auto"
-    if v not in ("auto", "structured", "chol"):
-        raise InputError(f"{KKT_SETTING} must be auto, structured or chol, got {v!r}", field=KKT_SETTING)
+    v = os.environ.get(name, choices[0]).strip().lower() or choices[0]
+    if v not in choices:
+        raise InputError(f"{name} must be {', '.join(choices[:-1])} or {choices[-1]}, got {v!r}", field=name)
     return v
 
 

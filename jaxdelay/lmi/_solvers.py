@@ -178,10 +178,7 @@ def setting() -> str:
     InputError
         On any other value (field: the setting's name).
     """
-    v = os.environ.get(SOLVER_SETTING, "auto").strip().lower() or "auto"
-    if v not in ("auto", "clarabel", "cvxopt"):
-        raise InputError(f"{SOLVER_SETTING} must be auto, clarabel or cvxopt, got {v!r}", field=SOLVER_SETTING)
-    return v
+    return _backends.checked_choice(SOLVER_SETTING, ("auto", "clarabel", "cvxopt"))
 
 
 def largest_cone(cones) -> int:
