@@ -14,11 +14,10 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from ._common import (batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype, float_dtype,
                       frequency_grid, local_maxima)
-from ._roots import DEFAULT_NEWTON, _concrete, _padded, _rightmost
+from ._roots import DEFAULT_NEWTON, _concrete, _redo, _rightmost
 from ._linalg import sigma_max as largest_sv, solve as small_solve
 from . import lapack
 
@@ -304,11 +303,5 @@ def _searched(A, Ah, B, C, D, h, roots, knobs):
     flat = lambda x, k: x.reshape((-1,) + x.shape[x.ndim - k:])
     args = [flat(A, 2), flat(Ah, 2), flat(B, 2), flat(C, 2), flat(D, 2), h.reshape(-1), flat(roots, 1)]
     g, a, w, ok = _refined_batched(*args, knobs[0], knobs[1])
-    bad = np.flatnonzero(~_concrete(ok))
-    if bad.size:
-        size = _padded(bad.size)
-        pick = jnp.asarray(np.concatenate([bad, np.full(size - bad.size, bad[0])]))
-        g2, a2, w2 = _hinf_batched(*(x[pick] for x in args), *knobs)
-        k = pick[:bad.size]
-        g, a, w = g.at[k].set(g2[:bad.size]), a.at[k].set(a2[:bad.size]), w.at[k].set(w2[:bad.size])
+    (g, a, w), _ = _redo((g, a, w), _concrete(ok), lambda pick: _hinf_batched(*(x[pick] for x in args), *knobs))
     return g.reshape(batch), a.reshape(batch), w.reshape(batch)

@@ -49,7 +49,7 @@ from .._aot import cached
 from ._common import (CHUNK_BYTES, CHUNK_MAX, batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype,
                       float_dtype)
 from ._linalg import solve as small_solve
-from ._roots import _padded
+from ._roots import _redo
 from . import lapack
 
 DEFAULT_NEWTON = 3
@@ -304,14 +304,8 @@ def _valued(A, Ah, newton: int, chunk: int):
     the systems with more than ``VALS_CAP`` real negative ones run the eigenvector path."""
     n = A.shape[-1]
     m, w, ok, good = _vals_batched(A, Ah, newton, min(VALS_CAP, n * n), chunk)
-    bad = np.flatnonzero(~np.asarray(good))
-    if bad.size:
-        size = _padded(bad.size)
-        pick = jnp.asarray(np.concatenate([bad, np.full(size - bad.size, bad[0])]))
-        m2, w2, ok2 = _margin_batched(A[pick], Ah[pick], newton, chunk)
-        k = pick[:bad.size]
-        m, w, ok = m.at[k].set(m2[:bad.size]), w.at[k].set(w2[:bad.size]), ok.at[k].set(ok2[:bad.size])
-    return m, w, ok
+    outs, _ = _redo((m, w, ok), np.asarray(good), lambda pick: _margin_batched(A[pick], Ah[pick], newton, chunk))
+    return outs
 
 
 @partial(jax.jit, static_argnames=("newton", "chunk"))
@@ -549,15 +543,9 @@ def _swept(A, Ah, newton: int):
     n = A.shape[-1]
     chunk = chunk_size(16 * (SWEEP + 1) * n * n * (6 + SWEEP_SUB))
     m, w, good = _sweep_batched(A, Ah, newton, SWEEP, chunk)
-    ok = jnp.ones(m.shape, bool)
-    bad = np.flatnonzero(~np.asarray(good))
-    if bad.size:
-        size = _padded(bad.size)
-        pick = jnp.asarray(np.concatenate([bad, np.full(size - bad.size, bad[0])]))
-        m2, w2, ok2 = _valued(A[pick], Ah[pick], newton, _default_chunk(n))
-        k = pick[:bad.size]
-        m, w, ok = m.at[k].set(m2[:bad.size]), w.at[k].set(w2[:bad.size]), ok.at[k].set(ok2[:bad.size])
-    return m, w, ok
+    outs, _ = _redo((m, w, jnp.ones(m.shape, bool)), np.asarray(good),
+                    lambda pick: _valued(A[pick], Ah[pick], newton, _default_chunk(n)))
+    return outs
 
 
 def _crossings(z, rho, real_neg):

@@ -378,13 +378,8 @@ def _certified(A, Ah, h, num: int, newton: int):
     cert = _concrete(cert)
     if cert is None:
         return None
-    bad = np.flatnonzero(~cert)
-    if bad.size:
-        size = _padded(bad.size)
-        pick = jnp.asarray(np.concatenate([bad, np.full(size - bad.size, bad[0])]))
-        s2, ok2 = _two_pass(A[pick], Ah[pick], h[pick], num, newton, 1)
-        s, ok = s.at[pick[:bad.size]].set(s2[:bad.size]), ok.at[pick[:bad.size]].set(ok2[:bad.size])
-    return s, ok, bad.size
+    (s, ok), redone = _redo((s, ok), cert, lambda pick: _two_pass(A[pick], Ah[pick], h[pick], num, newton, 1))
+    return s, ok, redone
 
 
 @partial(jax.jit, static_argnames=("num", "N", "newton", "depth"))
@@ -404,6 +399,23 @@ def _padded(k: int) -> int:
     return -(-k // j) * j
 
 
+def _pick(idx: np.ndarray):
+    """The rows ``idx`` (non-empty) of a flat batch, padded to :func:`_padded` rows by repeating the first."""
+    return jnp.asarray(np.concatenate([idx, np.full(_padded(idx.size) - idx.size, idx[0])]))
+
+
+def _redo(outs, good, again):
+    """``outs`` (arrays over a flat batch) with the rows where ``good`` (NumPy bool) is False replaced by those of
+    ``again(pick)`` (the same outputs for the rows ``pick``, padded by :func:`_pick`), and how many were redone:
+    the fallback of each fast path to the one it replaces."""
+    bad = np.flatnonzero(~good)
+    if bad.size:
+        pick = _pick(bad)
+        k = pick[:bad.size]
+        outs = tuple(o.at[k].set(o2[:bad.size]) for o, o2 in zip(outs, again(pick)))
+    return outs, bad.size
+
+
 def _ladder(R, newton: int) -> np.ndarray:
     """:func:`nodes_for_scale` of each entry of R (NaN: the smallest N)."""
     ladder = np.asarray(NODE_LADDER)
@@ -419,8 +431,7 @@ def _run_groups(A, Ah, h, num, newton, depth, nodes, s, ok, extra=False):
     res_all, R_all = np.ones(nodes.shape, bool), np.full(nodes.shape, np.nan)
     for N in np.unique(nodes[nodes > 0]):
         idx = np.flatnonzero(nodes == N)
-        size = _padded(idx.size)
-        pick = jnp.asarray(np.concatenate([idx, np.full(size - idx.size, idx[0])]))
+        pick = _pick(idx)
         s2, ok2, res2, R2 = _roots_batched(A[pick], Ah[pick], h[pick], num, int(N), newton, depth)
         if s2.shape[-1] < num:            # fewer collocation eigenvalues than num: −inf padding, as documented
             fill = num - s2.shape[-1]

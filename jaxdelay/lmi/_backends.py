@@ -104,9 +104,8 @@ def structured_kkt(data):
     for kind, k in data.cones:
         size = k * (k + 1) // 2 if kind == "psd" else k
         if kind == "psd":
-            M = next(mats)
-            iu = np.array([(i, j) for j in range(k) for i in range(j + 1)])
-            got[r:r + size] = M[iu[:, 0], iu[:, 1]] * np.where(iu[:, 0] == iu[:, 1], 1.0, math.sqrt(2.0))
+            p, q, sk = _kkt.svec_pairs(k)
+            got[r:r + size] = next(mats)[p, q] * sk
         else:
             got[r:r + size] = ref[r:r + size]
         r += size

@@ -14,7 +14,6 @@ its data from the same pieces.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import scipy.sparse as sp
@@ -81,8 +80,8 @@ def full_basis(r, c):
 def svec(k):
     """(rows of vec(M) that svec keeps, their scale): the upper triangle column by column, off-diagonal
     entries times √2, so that svec(X)'svec(Y) = trace(XY)."""
-    idx = [(i, j) for j in range(k) for i in range(j + 1)]
-    return np.array([i + j * k for i, j in idx]), np.array([1.0 if i == j else math.sqrt(2.0) for i, j in idx])
+    p, q, sk = _kkt.svec_pairs(k)
+    return p + q * k, sk
 
 
 def psd_rows(M, sign: float, eps: float, scaled: bool = False):

@@ -257,11 +257,8 @@ def svec_rows(blocks, variables, size, eps):
         k = M0.shape[-1]
         if M.shape != (k, k) or M0.shape != (k, k):
             return None
-        pairs = _sym_pairs(k)
-        p = np.array([i for i, _ in pairs])
-        q = np.array([j for _, j in pairs])
-        sk = np.where(p == q, 1.0, math.sqrt(2.0))
-        cols = np.zeros((len(pairs), size))
+        p, q, sk = svec_pairs(k)
+        cols = np.zeros((len(p), size))
         fac = block_factors(-1.0, M)         # −sign·(−1) = +1: the builder's own matrix, no sign
         for v in vs:
             if v.name not in fac:
@@ -304,6 +301,15 @@ def _sym_pairs(k):
     return [(i, j) for j in range(k) for i in range(j + 1)]
 
 
+def svec_pairs(k):
+    """(p, q, scale) of Clarabel's svec of order k: the entries (p, q), p ≤ q, of the upper triangle column by column,
+    and their scale (1 on the diagonal, √2 off it), so that svec(X)ᵀ svec(Y) = trace(XY)."""
+    pairs = _sym_pairs(k)
+    p = np.array([i for i, _ in pairs])
+    q = np.array([j for _, j in pairs])
+    return p, q, np.where(p == q, 1.0, math.sqrt(2.0))
+
+
 class _Var:
     """One LK matrix's coordinates: vec(X) = T x (column-major vec), T a 0/1 matrix given by two index lists."""
 
@@ -344,10 +350,8 @@ class _Var:
 
 def _unsvec(v, k):
     """The symmetric matrix of Clarabel's svec (upper triangle column by column, off-diagonal × √2)."""
-    pairs = _sym_pairs(k)
-    ii = np.array([i for i, _ in pairs])
-    jj = np.array([j for _, j in pairs])
-    scale = np.where(ii == jj, 1.0, 1.0 / math.sqrt(2.0))
+    ii, jj, sk = svec_pairs(k)
+    scale = 1.0 / sk
     M = np.zeros((k, k))
     M[ii, jj] = v * scale
     M[jj, ii] = v * scale

@@ -330,24 +330,21 @@ def solve_data(data: ConicData, chain: list[str] | None, fallback, lead: str | N
     candidate = None
     if chain and chain[0] == "CLARABEL":
         first = lead or lead_solver(data.cones, chain)
-        for name in dict.fromkeys([first, "CLARABEL"]):
-            status, att, x = _direct(name, data)
+        tries = [(name, lambda: data) for name in dict.fromkeys([first, "CLARABEL"])]
+        # Example 1 at |F| = 4.4·10⁴ (Theorem 1, h_max 1.21): Clarabel fails (solver_error) on the plain rows, whose
+        # largest entries span 1 to 9.8e3 in one block, and solves the equilibrated ones (0.84 to 1); last, so that
+        # a clean solve of the plain rows stays what it was
+        tries += [] if rescaled is None else [("CLARABEL", rescaled)]
+        for name, make in tries:
+            rows = make()
+            if rows is None:
+                continue
+            status, att, x = _direct(name, rows)
             attempts.append(att)
             if status in SOLUTION_PRESENT or status in INFEASIBLE or (name == "CVXOPT" and x is not None):
                 # CVXOPT's point with an inaccurate status goes to the verifier as it is (Wirtinger at n = 12:
                 # 'unknown' after 36 iterations, and it verifies); one that does not verify is solved again
                 # with Clarabel by the caller (solve_fixed_gain), where Clarabel's fallbacks take minutes
-                return status, attempts, x
-            if x is not None and candidate is None:
-                candidate = (status, x)
-        alt = None if rescaled is None else rescaled()
-        if alt is not None:
-            # Example 1 at |F| = 4.4·10⁴ (Theorem 1, h_max 1.21): Clarabel fails (solver_error) on the plain rows, whose
-            # largest entries span 1 to 9.8e3 in one block, and solves the equilibrated ones (0.84 to 1); second, so
-            # that a clean solve of the plain rows stays what it was
-            status, att, x = _direct("CLARABEL", alt)
-            attempts.append(att)
-            if status in SOLUTION_PRESENT or status in INFEASIBLE:
                 return status, attempts, x
             if x is not None and candidate is None:
                 candidate = (status, x)

@@ -755,7 +755,12 @@ def observer_controller(system: System, rho: float = 1.0, sigma: float = 1.0):
     State feedback K = −R⁻¹B_u'X and observer gain L = Y C_y'V⁻¹ from the two Riccati equations
     (scipy.linalg.solve_continuous_are) with Q = C_z'C_z + 10⁻³I, R = D_u'D_u + ρI,
     W = B_w B_w' + 10⁻³I, V = σI. None when a Riccati equation has no stabilising solution."""
-    K, L = _lqr_gain(system, rho), _kalman_gain(system, sigma)
+    return _observer(system, _lqr_gain(system, rho), _kalman_gain(system, sigma))
+
+
+def _observer(system: System, K, L):
+    """(A_c, B_c, C_c) = (A0 + B_u K − L C_y, L, K) of :func:`observer_controller` from its two gains (None when
+    either is)."""
     if K is None or L is None:
         return None
     A0 = _mean(system, "A") + _mean(system, "Ah")
@@ -841,10 +846,8 @@ def starting_controllers(system: System, nc: int, static_gains=(), *, seed: int 
         out.append((f"static gain {i + 1} embedded", embed_static(F, nc, spread=scale * 1e-2, rng=rng)))
     Ks = {r: _lqr_gain(system, r) for r in dict.fromkeys(r for r, _ in LQG_WEIGHTS)}
     Ls = {q: _kalman_gain(system, q) for q in dict.fromkeys(q for _, q in LQG_WEIGHTS)}
-    A0, Bu, Cy = _mean(system, "A") + _mean(system, "Ah"), _mean(system, "Bu"), _mean(system, "Cy")
     for rho, sigma in LQG_WEIGHTS:
-        K, L = Ks[rho], Ls[sigma]
-        k = None if K is None or L is None else (A0 + Bu @ K - L @ Cy, L, K)  # observer_controller(system, rho, sigma)
+        k = _observer(system, Ks[rho], Ls[sigma])   # observer_controller(system, rho, sigma)
         k = None if k is None else resize_controller(*k, nc)
         if k is not None:
             out.append((f"observer-based (LQG, ρ={rho:g}, σ={sigma:g})", dof_to_Fbar(*k, np.zeros((m, p)))))
