@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from jaxdelay import Controller, analyze, make_system, spectral_abscissa
-from jaxdelay.synthesis._norm_design import (balance_controller, bfgs_max, certify_controller, hinf_delay_free,
-                                             min_norm_convex, norm_design)
+from jaxdelay.synthesis._norm_design import (_best_settled, balance_controller, bfgs_max, certify_controller,
+                                             hinf_delay_free, min_norm_convex, norm_design)
 
 H_MAX = 0.1
 
@@ -20,6 +20,34 @@ H_MAX = 0.1
 def unobservable_rate():
     return make_system(A=[[0.0, 1.0], [0.0, 0.0]], Ah=[[0.0, 0.0], [0.0, 0.05]], Bu=[[0.0], [1.0]], Bw=[[0.0], [1.0]],
                        Cy=[[1.0, 0.0]], Cz=[[1.0, 0.0], [0.0, 0.0]], Du=[[0.0], [0.1]], name="no static gain")
+
+
+def test_lazy_probe_checks_keep_what_checking_every_probe_kept():
+    """The probes' stability checks run only on candidates (_best_settled): on random probes, some of whose checks
+    raise f (or make it inf), the kept probes and their order are those of checking all and sorting (ties by
+    index), and fewer checks run when the best probes are stable."""
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        k = int(rng.integers(1, 9))
+        f = rng.choice([0.5, 1.0, 1.5, 2.0], size=k) if trial % 3 == 0 else rng.uniform(0.0, 3.0, size=k)
+        f[rng.random(k) < 0.1] = math.inf
+        raised = np.where(rng.random(k) < 0.4, f + rng.choice([0.0, 0.25, 1.0, math.inf], size=k), f)
+        calls = []
+
+        def settle(i):
+            calls.append(i)
+            return f"x{i}'", float(raised[i])
+
+        probes = [[f"o{i}", 0.0, f"x{i}", float(f[i]), (lambda i=i: settle(i)) if rng.random() < 0.8 else None]
+                  for i in range(k)]
+        settled_now = [p[4] is None for p in probes]
+        eager = [(float(f[i]) if settled_now[i] else float(raised[i]), i) for i in range(k)]
+        want = [i for v, i in sorted(eager) if math.isfinite(v)][:2]
+        got = _best_settled(probes, 2)
+        assert got == want
+        for i in got:   # the kept probes carry their checked values
+            assert probes[i][3] == eager[i][0] and probes[i][4] is None
+        assert len(calls) == len(set(calls)) <= k
 
 
 def test_min_norm_convex_of_two_unit_vectors():

@@ -1,27 +1,36 @@
 """Bench section ``dof_speed`` (issue 29): the DOF design against the SOF design of the same plant, in one process.
 
-Each row runs the default SOF design and then the default DOF design of order ``nc`` (the dynamics-started design
-included) of one of the paper's examples, one after the other in this process, so the load of the machine weighs on
-both alike. ``jax s`` is the DOF design's wall time, ``loop s`` the SOF design's (so ``loop/jax`` is SOF / DOF), and
-``time_ratio`` (in the note) DOF / SOF: the goal of issue 29 on Example 3, nc = 4, is ≤ 10. Both γ are
-certified: each certificate is checked once more by the exact verifier (:func:`jaxdelay.verify`) here, and a γ it
-does not accept is printed as such. The note gives both γ, the SDP counts, whether the DOF result collapsed to a
-static gain (B_c = C_c = 0), the norm design's evaluations and seconds and its constant-delay lower bound (not
-certified).
+Each row designs the default SOF controller and the default DOF controller of order ``nc`` (the dynamics-started
+design included) of one of the paper's examples in this process. ``jax s`` is the DOF design's wall time, ``loop s``
+the SOF design's (so ``loop/jax`` is SOF / DOF), and ``time_ratio`` (in the note) DOF / SOF: the goal of issue 29
+on Example 3, nc = 4, is ≤ 10. Both γ are certified: each certificate is checked once more by the exact verifier
+(:func:`jaxdelay.verify`) here, and a γ it does not accept is printed as such. The note gives both γ, the SDP
+counts, whether the DOF result collapsed to a static gain (B_c = C_c = 0), the norm design's evaluations and
+seconds and its constant-delay lower bound (not certified).
+
+How it is timed. Both designs are warmed up first (one run each: their JAX compilation, or its load from the
+caches; ``compile s`` is the first DOF run less the median of the timed ones). Then ``PAIRS`` rounds (one on the
+rows after the first), each an SOF design, the DOF design and an SOF design again, so that every DOF run has an SOF
+run on either side: the machine's throughput moves by up to 2× from one second to the next on an idle host
+(a fixed loop of 16 × 16 eigenvalue problems: 0.50 to 0.98 s over twelve runs), and a single pair of runs gave
+ratios from 7.2 to 12.3 (issue 29's closing notes). The ratio of a round is its DOF time over the mean of its two
+SOF times; ``time_ratio`` is the median over the rounds, and the note gives every round's ratio. ``jax s`` and
+``loop s`` are the medians of the DOF and SOF runs. The designs are deterministic: every round's γ is the same,
+and a round that differs is reported.
 
 ``--quick``: Example 3 (Corollary 2, h_max 0.5, nc = 4) only. The full run adds Example 3 at nc = 2, Example 2
-(h_max 0.57, nc = 2) and Example 1 (h_max 1.35, d 0.5, nc = 2); ``sizes`` is ignored. The SOF design runs twice,
-the first a warm-up (its JAX compilation, or the load from the cache: ``compile s``, first minus second run); the
-DOF design runs once, its norm design's compilation for the augmented plant included (as in a user's process).
+(h_max 0.57, nc = 2) and Example 1 (h_max 1.35, d 0.5, nc = 2); ``sizes`` is ignored.
 """
 from __future__ import annotations
 
+import statistics
 import time
 
 TITLE = "DOF vs SOF design (issue 29): wall-time ratio in one process, certified γ, SDP counts, collapsed or not"
 
 #: (plant, h_max, d, nc) of the rows; the first is the quick run's
 CASES = (("paper:3", 0.5, None, 4), ("paper:3", 0.5, None, 2), ("paper:2", 0.57, None, 2), ("paper:1", 1.35, 0.5, 2))
+PAIRS = 3  # timed rounds (SOF, DOF, SOF) of the first row; the other rows get one
 
 
 def _checked(system, r) -> str:
@@ -33,31 +42,46 @@ def _checked(system, r) -> str:
     return f"{r.gamma:.6g}" if verify(system, r.certificate).certified else f"{r.gamma:.6g} (verifier refused)"
 
 
+def _timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
 def run(sizes, quick):
     from jaxdelay._system import load_system
     from jaxdelay.synthesis import design
 
-    for name, h, d, nc in CASES[:1] if quick else CASES:
+    for row, (name, h, d, nc) in enumerate(CASES[:1] if quick else CASES):
         s = load_system(name)
-        t0 = time.perf_counter()
-        design(s, h, d, controller="sof")  # the warm-up: the screen's JAX compilation, or its load from the cache
-        t_first = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        rs = design(s, h, d, controller="sof")
-        t_sof = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        rd = design(s, h, d, controller="dof", nc=nc)
-        t_dof = time.perf_counter() - t0
+        sof = lambda: design(s, h, d, controller="sof")  # noqa: E731
+        dof = lambda: design(s, h, d, controller="dof", nc=nc)  # noqa: E731
+        sof()  # the warm-ups: the JAX compilation of each design, or its load from the caches
+        _, t_first = _timed(dof)
+        rounds = PAIRS if row == 0 else 1
+        rs, t_prev = _timed(sof)
+        t_sof, t_dof, ratios, gammas = [t_prev], [], [], set()
+        for _ in range(rounds):
+            rd, td = _timed(dof)
+            rs2, t_next = _timed(sof)
+            t_dof.append(td)
+            t_sof.append(t_next)
+            ratios.append(td / (0.5 * (t_prev + t_next)))
+            gammas.add((rd.gamma, rs2.gamma))
+            t_prev = t_next
+        t_d, t_s, ratio = statistics.median(t_dof), statistics.median(t_sof), statistics.median(ratios)
         nd = rd.extra.get("norm_design") or {}
-        ratio = t_dof / t_sof if t_sof > 0 else None
+        same = "" if len(gammas) == 1 else f"; the rounds' γ differ: {sorted(gammas)}"
         note = (f"{name} h_max {h}{'' if d is None else f' d {d}'} nc {nc}: DOF γ {_checked(s, rd)} "
                 f"({rd.solves.sdp} SDPs, {'collapsed to a static gain' if rd.collapsed_to_sof else 'dynamic'}), "
-                f"SOF γ {_checked(s, rs)} ({rs.solves.sdp} SDPs); time DOF/SOF {ratio:.1f}×; norm design "
-                f"{nd.get('evaluations', 0)} evaluations, {nd.get('wall_time', 0.0):.1f} s, "
+                f"SOF γ {_checked(s, rs)} ({rs.solves.sdp} SDPs); time DOF/SOF {ratio:.1f}× (median of "
+                f"{len(ratios)} rounds: {', '.join(f'{x:.1f}' for x in ratios)}; DOF {t_d:.1f} s, SOF {t_s:.2f} s){same}; "
+                f"norm design {nd.get('evaluations', 0)} evaluations, {nd.get('wall_time', 0.0):.1f} s, "
                 f"constant-delay norm {nd.get('norm_lower_bound', float('nan')):.4g} (lower bound, not certified)")
-        yield {"function": f"design dof {name} nc {nc}", "size": s.n + nc, "jax_s": t_dof, "loop_s": t_sof,
-               "compile_s": t_first - t_sof,
-               "numpy_s": None, "time_ratio": ratio, "dof_gamma": rd.gamma if rd.certified else None,
+        yield {"function": f"design dof {name} nc {nc}", "size": s.n + nc, "jax_s": t_d, "loop_s": t_s,
+               "compile_s": t_first - t_d,
+               "numpy_s": None, "time_ratio": ratio, "round_ratios": ratios, "dof_s": t_dof, "sof_s": t_sof,
+               "dof_gamma": rd.gamma if rd.certified else None,
                "sof_gamma": rs.gamma if rs.certified else None, "dof_sdp": rd.solves.sdp, "sof_sdp": rs.solves.sdp,
                "collapsed": bool(rd.collapsed_to_sof), "norm_evaluations": nd.get("evaluations"),
                "norm_design_s": nd.get("wall_time"), "note": note}

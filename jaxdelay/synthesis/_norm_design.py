@@ -34,6 +34,7 @@ projected onto it), so every controller returned is of the structure, its fixed 
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import math
 import time
 from functools import partial
@@ -671,7 +672,7 @@ def _first_unstable(stable, points) -> int | None:
 
 
 def bfgs_max(fun, x0, *, max_iter=MAX_ITER, restarts=RESTARTS, stable=None, bundle=None, ftol=1e-6,
-             check_every=CHECK_EVERY):
+             check_every=CHECK_EVERY, defer=False):
     """Non-smooth BFGS on ``fun`` (value, gradient) from x0 with a finite value; returns (x, f).
 
     Each run starts with H = I scaled to the first gradient; a run ends when the line search finds
@@ -682,12 +683,15 @@ def bfgs_max(fun, x0, *, max_iter=MAX_ITER, restarts=RESTARTS, stable=None, bund
     rejects the last point, the earlier ones are asked in order, so the run ends where a check at
     every point would have ended it (unless an unstable point is followed by stable ones only).
     ``bundle`` ((x, δ) → gradients of the terms within δ of the max) gives a gradient-sampling step
-    where the BFGS direction fails (at a kink of the max, where BFGS stalls).
+    where the BFGS direction fails (at a kink of the max, where BFGS stalls). ``defer`` (one run, ``restarts`` = 0):
+    the check at the end of the run is left to the caller, and the return is (x, f, settle), ``settle()`` giving the
+    (x, f) that the check would have returned (None in place of settle when nothing is left to check). The
+    run's values decrease, so the settled f is at least the unsettled one.
     """
     x = np.asarray(x0, float).ravel()
     f, g = fun(x)
     if not math.isfinite(f):
-        return x, math.inf
+        return (x, math.inf, None) if defer else (x, math.inf)
     every = max(int(check_every), 1)
     for _ in range(restarts + 1):
         H = np.eye(x.size) * min(1.0, 1.0 / max(np.linalg.norm(g), 1e-12))
@@ -721,11 +725,20 @@ def bfgs_max(fun, x0, *, max_iter=MAX_ITER, restarts=RESTARTS, stable=None, bund
             if len(hist) > 10 and hist[-11] - f <= ftol * abs(f):
                 break
         if stable is not None and pending:
+            if defer and not restarts:
+                return x, f, partial(_settled, stable, checked, pending)
             bad = _first_unstable(stable, pending)
             if bad is not None:
                 x, f, g = ([checked] + pending)[bad]
         if f_run0 - f <= ftol * abs(f):
             break  # the restart found nothing new
+    return (x, f, None) if defer else (x, f)
+
+
+def _settled(stable, checked, pending):
+    """(x, f) of the run that ended at ``pending[-1]``: its end, or the point before its first unstable one."""
+    bad = _first_unstable(stable, pending)
+    x, f, _ = pending[-1] if bad is None else ([checked] + pending)[bad]
     return x, f
 
 
@@ -978,14 +991,12 @@ def _optimise(obj: _Objective, scored, rows: list, max_iter: int, restarts: int,
     what = "small-gain norm" if obj.robust else "constant-delay norm"
     stable = getattr(obj, "stable_along", obj.stable)  # an objective without the small-gain skip
     if obj.robust and len(scored) > PROBE_KEEP:
-        probes = []
-        for origin, F0, f0 in scored:
-            x, f = bfgs_max(obj, F0.ravel(), max_iter=PROBE_ITER, restarts=0, bundle=obj.bundle, stable=stable)
-            rows.append((origin + f" (probe, {PROBE_ITER} iterations)", f0, f))
-            if math.isfinite(f):
-                probes.append((origin, x, f0, f))
-        probes.sort(key=lambda p: p[3])
-        scored = [(o, x, f) for o, x, _, f in probes[:PROBE_KEEP]]
+        probes = [[origin, f0, *bfgs_max(obj, F0.ravel(), max_iter=PROBE_ITER, restarts=0, bundle=obj.bundle,
+                                         stable=stable, defer=True)] for origin, F0, f0 in scored]
+        keep = _best_settled(probes, PROBE_KEEP)
+        rows += [(o + f" (probe, {PROBE_ITER} iterations{'' if settle is None else ', end not checked'})", f0, f)
+                 for o, f0, _, f, settle in probes]
+        scored = [(probes[i][0], probes[i][2], probes[i][3]) for i in keep]
     ends = []
     for k, (origin, F0, f0) in enumerate(scored):
         x, f = bfgs_max(obj, F0.ravel(), max_iter=max_iter, restarts=restarts, bundle=obj.bundle, stable=stable)
@@ -1004,6 +1015,28 @@ def _optimise(obj: _Objective, scored, rows: list, max_iter: int, restarts: int,
     # the small-gain value is flat (Example 2, n_c = 2: 5 of 6 starts end at 1.994, their certified γ after the
     # descent 1.9615 to 1.9753): among its ties, the smallest constant-delay norm (the controller's own floor)
     return min(ties, key=lambda e: obj.fine_norm(e[0]))
+
+
+def _best_settled(probes, keep: int) -> list:
+    """Indices of the ``keep`` probes [origin, f₀, x, f, settle] of least finite f, in order, the end of a run checked
+    only where it is a candidate: a stability check costs ~40 evaluations (41 delays, the spectral abscissa), and a
+    probe that does not reach the level of the small-gain proof needs one. A check can only raise a probe's f (see
+    :func:`bfgs_max`), so taking the least f first and checking it gives the probes (and their order: ties by
+    index) that checking every probe first and sorting gave. The probes checked are updated in place."""
+    heap = [(p[3], i) for i, p in enumerate(probes) if math.isfinite(p[3])]
+    heapq.heapify(heap)
+    out = []
+    while heap and len(out) < keep:
+        f, i = heapq.heappop(heap)
+        p = probes[i]
+        if p[4] is None:
+            out.append(i)
+            continue
+        p[2], p[3] = p[4]()
+        p[4] = None
+        if math.isfinite(p[3]):
+            heapq.heappush(heap, (p[3], i))
+    return out
 
 
 def _candidates(system: System, nc: int, static_gains: list, starts, seed: int):
