@@ -30,7 +30,7 @@ TITLE = "DOF vs SOF design (issue 29): wall-time ratio in one process, certified
 
 #: (plant, h_max, d, nc) of the rows; the first is the quick run's
 CASES = (("paper:3", 0.5, None, 4), ("paper:3", 0.5, None, 2), ("paper:2", 0.57, None, 2), ("paper:1", 1.35, 0.5, 2))
-PAIRS = 3  # timed rounds (SOF, DOF, SOF) of the first row; the other rows get one
+PAIRS = 5  # timed rounds (SOF, DOF, SOF) of the first row; the other rows get one
 
 
 def _checked(system, r) -> str:
