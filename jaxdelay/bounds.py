@@ -199,12 +199,15 @@ def _power_step(*args, dt, h_max):
 
         from .batched import simulate
 
+        from ._aot import cached
+
         @functools.partial(jax.jit, static_argnames=("dt", "h_max"))
         def step(A, Ah, B, C, D, h, w, dt, h_max):
             half_energy = lambda w: 0.5 * simulate(A, Ah, B, C, D, h, w, dt, h_max=h_max, save_x=False).energy_z
             e, g = jax.value_and_grad(half_energy)(w)
             return g, e
-        _POWER = step
+        # through the program's export cache (off in the library): a CLI process traced it again every time
+        _POWER = cached(step, name="simulated_lower_bound_step")
     return _POWER(*args, dt=dt, h_max=h_max)
 
 

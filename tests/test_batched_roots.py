@@ -184,6 +184,13 @@ def test_vmap_equals_loop_and_broadcasting():
 
 
 def test_jit_traces_once_per_shape():
+    from jaxdelay import _aot
+
+    with _aot.suspended():   # the jitted functions themselves (the program's export cache keeps its own calls)
+        _traces_once_per_shape()
+
+
+def _traces_once_per_shape():
     rng = np.random.default_rng(3)
     before = _roots._roots_batched._cache_size()
     traces = []

@@ -16,7 +16,10 @@ run on either side: the machine's throughput moves by up to 2× from one second 
 ratios from 7.2 to 12.3 (issue 29's closing notes). The ratio of a round is its DOF time over the mean of its two
 SOF times; ``time_ratio`` is the median over the rounds, and the note gives every round's ratio. ``jax s`` and
 ``loop s`` are the medians of the DOF and SOF runs. The designs are deterministic: every round's γ is the same,
-and a round that differs is reported.
+and a round that differs is reported. The host's own variation is measured beside them: a fixed NumPy workload
+(:func:`_host_probe`, the same eigenvalue problems every time) is timed before every design, and the note gives the
+spread of those times (``host_spread``, slowest over fastest): a spread well above 1 says that the machine, not
+the designs, moved the round ratios.
 
 ``--quick``: Example 3 (Corollary 2, h_max 0.5, nc = 4) only. The full run adds Example 3 at nc = 2, Example 2
 (h_max 0.57, nc = 2) and Example 1 (h_max 1.35, d 0.5, nc = 2); ``sizes`` is ignored.
@@ -42,7 +45,21 @@ def _checked(system, r) -> str:
     return f"{r.gamma:.6g}" if verify(system, r.certificate).certified else f"{r.gamma:.6g} (verifier refused)"
 
 
-def _timed(fn):
+def _host_probe() -> float:
+    """Seconds of a fixed workload (2000 eigenvalue problems of one 16 × 16 matrix), a gauge of the
+    host's speed at this moment (0.1–0.2 s on this project's machine)."""
+    import numpy as np
+
+    M = np.random.default_rng(0).standard_normal((16, 16))
+    t0 = time.perf_counter()
+    for _ in range(2000):
+        np.linalg.eigvals(M)
+    return time.perf_counter() - t0
+
+
+def _timed(fn, host=None):
+    if host is not None:
+        host.append(_host_probe())
     t0 = time.perf_counter()
     out = fn()
     return out, time.perf_counter() - t0
@@ -59,11 +76,12 @@ def run(sizes, quick):
         sof()  # the warm-ups: the JAX compilation of each design, or its load from the caches
         _, t_first = _timed(dof)
         rounds = PAIRS if row == 0 else 1
-        rs, t_prev = _timed(sof)
+        host = []
+        rs, t_prev = _timed(sof, host)
         t_sof, t_dof, ratios, gammas = [t_prev], [], [], set()
         for _ in range(rounds):
-            rd, td = _timed(dof)
-            rs2, t_next = _timed(sof)
+            rd, td = _timed(dof, host)
+            rs2, t_next = _timed(sof, host)
             t_dof.append(td)
             t_sof.append(t_next)
             ratios.append(td / (0.5 * (t_prev + t_next)))
@@ -75,12 +93,14 @@ def run(sizes, quick):
         note = (f"{name} h_max {h}{'' if d is None else f' d {d}'} nc {nc}: DOF γ {_checked(s, rd)} "
                 f"({rd.solves.sdp} SDPs, {'collapsed to a static gain' if rd.collapsed_to_sof else 'dynamic'}), "
                 f"SOF γ {_checked(s, rs)} ({rs.solves.sdp} SDPs); time DOF/SOF {ratio:.1f}× (median of "
-                f"{len(ratios)} rounds: {', '.join(f'{x:.1f}' for x in ratios)}; DOF {t_d:.1f} s, SOF {t_s:.2f} s){same}; "
+                f"{len(ratios)} rounds: {', '.join(f'{x:.1f}' for x in ratios)}; DOF {t_d:.1f} s, SOF {t_s:.2f} s; "
+                f"host gauge {min(host):.3f}–{max(host):.3f} s, spread {max(host) / min(host):.2f}){same}; "
                 f"norm design {nd.get('evaluations', 0)} evaluations, {nd.get('wall_time', 0.0):.1f} s, "
                 f"constant-delay norm {nd.get('norm_lower_bound', float('nan')):.4g} (lower bound, not certified)")
         yield {"function": f"design dof {name} nc {nc}", "size": s.n + nc, "jax_s": t_d, "loop_s": t_s,
                "compile_s": t_first - t_d,
                "numpy_s": None, "time_ratio": ratio, "round_ratios": ratios, "dof_s": t_dof, "sof_s": t_sof,
+               "host_s": host, "host_spread": max(host) / min(host),
                "dof_gamma": rd.gamma if rd.certified else None,
                "sof_gamma": rs.gamma if rs.certified else None, "dof_sdp": rd.solves.sdp, "sof_sdp": rs.solves.sdp,
                "collapsed": bool(rd.collapsed_to_sof), "norm_evaluations": nd.get("evaluations"),

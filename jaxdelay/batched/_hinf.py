@@ -15,6 +15,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
+from .._aot import cached
 from ._common import (batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype, float_dtype,
                       frequency_grid, local_maxima)
 from ._roots import DEFAULT_NEWTON, _concrete, _redo, _rightmost
@@ -227,6 +228,10 @@ def _refined_batched(A, Ah, B, C, D, h, roots, grid, candidates):
     return chunked_map(one, (A, Ah, B, C, D, h, roots), chunk_size(per_item))
 
 
+_hinf_cached = cached(_hinf_batched)   # the program's exported-function cache (off in the library)
+_refined_cached = cached(_refined_batched)
+
+
 def _prepare(A, Ah, B, C, D, h):
     dt = float_dtype(A, Ah, B, C, D, h)
     batch = batch_shape((A, 2), (Ah, 2), (B, 2), (C, 2), (D, 2), (h, 0))
@@ -287,10 +292,10 @@ def hinf_norm(A, Ah, B, C, D, h, *, grid: int = GRID, candidates: int = CANDIDAT
     A, Ah, B, C, D, h = _prepare(A, Ah, B, C, D, h)
     # only the rightmost root decides (stability); the others place grid points, so depth 1
     roots = jax.lax.stop_gradient(_rightmost(A, Ah, h, ROOTS, None if N is None else int(N), DEFAULT_NEWTON, 1)[0])
-    knobs = (int(grid), int(candidates), int(rounds), int(zoom))
+    knobs = {"grid": int(grid), "candidates": int(candidates), "rounds": int(rounds), "zoom": int(zoom)}
     traced = any(isinstance(x, jax.core.Tracer) for x in (A, Ah, B, C, D, h, roots))
     if traced or A.shape[-1] < REFINE_MIN_N or A.size == 0:
-        g, a, w = _hinf_batched(A, Ah, B, C, D, h, roots, *knobs)
+        g, a, w = _hinf_cached(A, Ah, B, C, D, h, roots, **knobs)
     else:
         g, a, w = _searched(A, Ah, B, C, D, h, roots, knobs)
     return (g, a, w) if return_details else g
@@ -302,6 +307,6 @@ def _searched(A, Ah, B, C, D, h, roots, knobs):
     batch = A.shape[:-2]
     flat = lambda x, k: x.reshape((-1,) + x.shape[x.ndim - k:])
     args = [flat(A, 2), flat(Ah, 2), flat(B, 2), flat(C, 2), flat(D, 2), h.reshape(-1), flat(roots, 1)]
-    g, a, w, ok = _refined_batched(*args, knobs[0], knobs[1])
-    (g, a, w), _ = _redo((g, a, w), _concrete(ok), lambda pick: _hinf_batched(*(x[pick] for x in args), *knobs))
+    g, a, w, ok = _refined_cached(*args, grid=knobs["grid"], candidates=knobs["candidates"])
+    (g, a, w), _ = _redo((g, a, w), _concrete(ok), lambda pick: _hinf_cached(*(x[pick] for x in args), **knobs))
     return g.reshape(batch), a.reshape(batch), w.reshape(batch)

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import cached
 from ._common import batch_shape, broadcast_batch, chunk_size, chunked_map, complex_dtype, float_dtype
 from . import lapack
 from ._linalg import solve as small_solve
@@ -134,7 +135,7 @@ def nodes_for(A, Ah, h, newton: int = DEFAULT_NEWTON) -> int:
     α₀ the spectral abscissa of A + A_h clipped to [−1/h, 0]. ``DEFAULT_NODES`` inside
     ``jit``/``vmap``. (The verified choice, second pass included, is made by ``rightmost_roots``.)"""
     A, Ah, h = _prepare(A, Ah, h)
-    R = _concrete(_first_guess(*(jax.lax.stop_gradient(x) for x in (A, Ah, h)))) if A.size else np.zeros(0)
+    R = _concrete(_first_guess_cached(*(jax.lax.stop_gradient(x) for x in (A, Ah, h)))) if A.size else np.zeros(0)
     if R is None:
         return DEFAULT_NODES
     R = R[np.isfinite(R)]
@@ -373,7 +374,8 @@ def _certified(A, Ah, h, num: int, newton: int):
     (inconclusive count, a root missed, NaN input) take :func:`_two_pass`. Returns roots, status
     and the number of systems that fell back; None inside ``jit``/``vmap`` (values unknown)."""
     n = A.shape[-1]
-    s, ok, cert = _certified_batched(A, Ah, h, max(num, CERT_ROOTS), CERT_NODES, newton, max(32, CERT_SAMPLES * n))
+    s, ok, cert = _certified_cached(A, Ah, h, num=max(num, CERT_ROOTS), N=CERT_NODES, newton=newton,
+                                    samples=max(32, CERT_SAMPLES * n))
     s, ok = s[:, :num], ok[:, :num]
     cert = _concrete(cert)
     if cert is None:
@@ -389,6 +391,13 @@ def _roots_batched(A, Ah, h, num, N, newton, depth=1):
     m = A.shape[-1] * (N + 1)
     one = lambda a, b, c: _roots_checked(a, b, c, num, N, newton, depth)
     return chunked_map(one, (A, Ah, h), chunk_size(64 * m * m))
+
+
+# the program's exported-function cache (off in the library): a CLI process (``design``'s lower bounds, ``analyze``)
+# traced these again every time, ~4 s of the lower bounds of a DOF design of Example 3
+_first_guess_cached = cached(_first_guess)
+_certified_cached = cached(_certified_batched)
+_roots_cached = cached(_roots_batched)
 
 
 def _padded(k: int) -> int:
@@ -432,7 +441,7 @@ def _run_groups(A, Ah, h, num, newton, depth, nodes, s, ok, extra=False):
     for N in np.unique(nodes[nodes > 0]):
         idx = np.flatnonzero(nodes == N)
         pick = _pick(idx)
-        s2, ok2, res2, R2 = _roots_batched(A[pick], Ah[pick], h[pick], num, int(N), newton, depth)
+        s2, ok2, res2, R2 = _roots_cached(A[pick], Ah[pick], h[pick], num=num, N=int(N), newton=newton, depth=depth)
         if s2.shape[-1] < num:            # fewer collocation eigenvalues than num: −inf padding, as documented
             fill = num - s2.shape[-1]
             s2 = jnp.concatenate([s2, jnp.full(s2.shape[:-1] + (fill,), -jnp.inf + 0j, s2.dtype)], axis=-1)
@@ -451,10 +460,10 @@ def _two_pass(A, Ah, h, num: int, newton: int, depth: int = 1):
     found abscissa α is not certified as resolved (R(α) above what its N resolves) runs again with
     the N that R(α) asks for: α is at most the true abscissa, so R(α) bounds |s|·h of every root
     right of it. Inside ``jit``/``vmap`` (values unknown): one pass with :func:`nodes_for`."""
-    R0 = _concrete(_first_guess(*(jax.lax.stop_gradient(x) for x in (A, Ah, h)))) if A.shape[0] else None
+    R0 = _concrete(_first_guess_cached(*(jax.lax.stop_gradient(x) for x in (A, Ah, h)))) if A.shape[0] else None
     if R0 is None:
         N1 = nodes_for(A, Ah, h, newton) if A.shape[0] else NODE_LADDER[0]
-        s, ok, _, _ = _roots_batched(A, Ah, h, num, N1, newton, depth)
+        s, ok, _, _ = _roots_cached(A, Ah, h, num=num, N=N1, newton=newton, depth=depth)
         return s, ok
     N1 = _ladder(R0, newton)
     if A.shape[-1] < GROUP_MIN_N:
@@ -597,7 +606,7 @@ def _rightmost(A, Ah, h, num: int, N, newton: int, depth: int):
             out = _certified(*flat, num, newton)
         s, ok = _two_pass(*flat, num, newton, depth) if out is None else out[:2]
     else:
-        s, ok, _, _ = _roots_batched(*flat, num, int(N), newton)
+        s, ok, _, _ = _roots_cached(*flat, num=num, N=int(N), newton=newton)
     return s.reshape(batch + s.shape[-1:]), ok.reshape(batch + ok.shape[-1:])
 
 
