@@ -9,8 +9,9 @@ counts, whether the DOF result collapsed to a static gain (B_c = C_c = 0), the n
 seconds and its constant-delay lower bound (not certified).
 
 How it is timed. Both designs are warmed up first (one run each: their JAX compilation, or its load from the
-caches; ``compile s`` is the first DOF run less the median of the timed ones). Then ``PAIRS`` rounds (one on the
-rows after the first), each an SOF design, the DOF design and an SOF design again, so that every DOF run has an SOF
+caches; ``compile s`` is the first DOF run less the median of the timed ones); on the rows after the first only
+the SOF design is, and their one DOF run includes its compilation (the note says so). Then ``PAIRS`` rounds (one on
+the rows after the first), each an SOF design, the DOF design and an SOF design again, so that every DOF run has an SOF
 run on either side: the machine's throughput moves by up to 2× from one second to the next on an idle host
 (a fixed loop of 16 × 16 eigenvalue problems: 0.50 to 0.98 s over twelve runs), and a single pair of runs gave
 ratios from 7.2 to 12.3 (issue 29's closing notes). The ratio of a round is its DOF time over the mean of its two
@@ -74,7 +75,8 @@ def run(sizes, quick):
         sof = lambda: design(s, h, d, controller="sof")  # noqa: E731
         dof = lambda: design(s, h, d, controller="dof", nc=nc)  # noqa: E731
         sof()  # the warm-ups: the JAX compilation of each design, or its load from the caches
-        _, t_first = _timed(dof)
+        # the DOF warm-up on the first row only: the other rows' single DOF run includes its compilation
+        t_first = _timed(dof)[1] if row == 0 else None
         rounds = PAIRS if row == 0 else 1
         host = []
         rs, t_prev = _timed(sof, host)
@@ -94,11 +96,12 @@ def run(sizes, quick):
                 f"({rd.solves.sdp} SDPs, {'collapsed to a static gain' if rd.collapsed_to_sof else 'dynamic'}), "
                 f"SOF γ {_checked(s, rs)} ({rs.solves.sdp} SDPs); time DOF/SOF {ratio:.1f}× (median of "
                 f"{len(ratios)} rounds: {', '.join(f'{x:.1f}' for x in ratios)}; DOF {t_d:.1f} s, SOF {t_s:.2f} s; "
-                f"host gauge {min(host):.3f}–{max(host):.3f} s, spread {max(host) / min(host):.2f}){same}; "
+                f"host gauge {min(host):.3f}–{max(host):.3f} s, spread {max(host) / min(host):.2f}"
+                f"{'' if t_first is not None else '; DOF not warmed up: its compilation is included'}){same}; "
                 f"norm design {nd.get('evaluations', 0)} evaluations, {nd.get('wall_time', 0.0):.1f} s, "
                 f"constant-delay norm {nd.get('norm_lower_bound', float('nan')):.4g} (lower bound, not certified)")
         yield {"function": f"design dof {name} nc {nc}", "size": s.n + nc, "jax_s": t_d, "loop_s": t_s,
-               "compile_s": t_first - t_d,
+               "compile_s": None if t_first is None else t_first - t_d,
                "numpy_s": None, "time_ratio": ratio, "round_ratios": ratios, "dof_s": t_dof, "sof_s": t_sof,
                "host_s": host, "host_spread": max(host) / min(host),
                "dof_gamma": rd.gamma if rd.certified else None,
