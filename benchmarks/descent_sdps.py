@@ -11,9 +11,13 @@ second-order and PSD cones). For a variant: its seconds, its iterations and the 
 objective against the recorded solve. None of these numbers is a certificate: they are solver timings and
 solver objectives (the design's own γ is certified, and printed as the exact verifier judges it).
 
+``--phases`` also gives the wall time of the DOF design's parts (the SOF stage, the norm design and, inside it, the
+level-set norms of the small-gain objective and the stability checks, the certification of its controller, the
+descents, the fixed-controller analyses that end them), each part timed around its function in this process, after a DOF design that warms it up.
+
 Run from the repository root (about a minute; ``--replay`` a minute more)::
 
-    python benchmarks/descent_sdps.py --plant paper:3 --hmax 0.5 --nc 4 --replay
+    python benchmarks/descent_sdps.py --plant paper:3 --hmax 0.5 --nc 4 --replay --phases
 """
 from __future__ import annotations
 
@@ -42,6 +46,32 @@ def _record(backends):
     return rec
 
 
+def _phases():
+    """Wrap the DOF design's parts in timers; returns the dict that receives (seconds, calls) per part."""
+    from jaxdelay.synthesis import _dof, _norm_design, _probes
+
+    acc = collections.defaultdict(lambda: [0.0, 0])
+    parts = ((_dof, "_sof_stage", "SOF stage"), (_dof, "_norm_design", "norm design"),
+             (_norm_design, "hinf_delay_free", "  level-set norms (small-gain objective)"),
+             (_norm_design._Objective, "stable", "  stability checks (41 delays)"),
+             (_norm_design._Objective, "fine_norm", "  reported norm (fine grid)"),
+             (_norm_design, "certify_controller", "certification of its controller"),
+             (_probes, "descend", "descents (step SDPs)"), (_probes, "_finish", "end-point analyses"))
+    for mod, name, label in parts:
+        fn = getattr(mod, name)
+
+        def timed(*a, _fn=fn, _label=label, **k):
+            t0 = time.perf_counter()
+            try:
+                return _fn(*a, **k)
+            finally:
+                acc[_label][0] += time.perf_counter() - t0
+                acc[_label][1] += 1
+
+        setattr(mod, name, timed)
+    return acc, [label for _, _, label in parts]
+
+
 def _replay(backends, cvx, variants, rounds=2):
     """(seconds, iterations, largest relative objective change) of each variant of options on the CVXOPT SDPs."""
     out = {k: [0.0, 0, 0.0] for k in variants}
@@ -67,6 +97,7 @@ def main(argv=None):
     ap.add_argument("--d", type=float, default=None)
     ap.add_argument("--nc", type=int, default=4)
     ap.add_argument("--replay", action="store_true", help="solve the CVXOPT SDPs again under other options")
+    ap.add_argument("--phases", action="store_true", help="the wall time of the DOF design's parts")
     a = ap.parse_args(argv)
 
     import jax
@@ -82,7 +113,10 @@ def main(argv=None):
     t0 = time.perf_counter()
     design(s, a.hmax, a.d, controller="sof")
     t_sof = time.perf_counter() - t0
+    if a.phases:   # warm: the norm design's compilation (or its load from the caches) is not a phase
+        design(s, a.hmax, a.d, controller="dof", nc=a.nc)
     rec = _record(_backends)
+    acc, order = _phases() if a.phases else (None, [])
     t0 = time.perf_counter()
     r = design(s, a.hmax, a.d, controller="dof", nc=a.nc)
     t_dof = time.perf_counter() - t0
@@ -100,6 +134,9 @@ def main(argv=None):
               f"{1e3 * secs / max(its, 1):>6.1f}")
     total = sum(x[3] for x in rec)
     print(f"solvers: {total:.1f} s of the DOF design's {t_dof:.1f} s ({100 * total / t_dof:.0f} %)")
+    for label in order:
+        secs, calls = acc[label]
+        print(f"{label:44} {secs:6.2f} s  {calls:5} calls  {100 * secs / t_dof:4.0f} %")
     if a.replay:
         cvx = [(data, raw) for name, data, raw, _ in rec if name == "CVXOPT" and raw.objective is not None]
         variants = {"as set": None, "refinement 0": {"refinement": 0}}
