@@ -25,7 +25,7 @@ def unobservable_rate():
 def test_lazy_probe_checks_keep_what_checking_every_probe_kept():
     """The probes' stability checks run only on candidates (_best_settled): on random probes, some of whose checks
     raise f (or make it inf), the kept probes and their order are those of checking all and sorting (ties by
-    index), and fewer checks run when the best probes are stable."""
+    index), each probe is checked at most once, and where every probe is stable only the kept ones are checked."""
     rng = np.random.default_rng(7)
     for trial in range(300):
         k = int(rng.integers(1, 9))
@@ -47,7 +47,9 @@ def test_lazy_probe_checks_keep_what_checking_every_probe_kept():
         assert got == want
         for i in got:   # the kept probes carry their checked values
             assert probes[i][3] == eager[i][0] and probes[i][4] is None
-        assert len(calls) == len(set(calls)) <= k
+        assert len(calls) == len(set(calls)) <= k   # each probe checked at most once
+        if np.array_equal(raised, f):   # no check raises anything: only the probes kept were checked
+            assert set(calls) <= set(got)
 
 
 def test_min_norm_convex_of_two_unit_vectors():
