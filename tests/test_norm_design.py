@@ -36,7 +36,7 @@ def test_lazy_probe_checks_keep_what_checking_every_probe_kept():
 
         def settle(i):
             calls.append(i)
-            return f"x{i}'", float(raised[i])
+            return f"x{i}'", float(raised[i]), None
 
         probes = [[f"o{i}", 0.0, f"x{i}", float(f[i]), (lambda i=i: settle(i)) if rng.random() < 0.8 else None]
                   for i in range(k)]

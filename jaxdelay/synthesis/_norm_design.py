@@ -685,7 +685,7 @@ def bfgs_max(fun, x0, *, max_iter=MAX_ITER, restarts=RESTARTS, stable=None, bund
     ``bundle`` ((x, δ) → gradients of the terms within δ of the max) gives a gradient-sampling step
     where the BFGS direction fails (at a kink of the max, where BFGS stalls). ``defer`` (one run, ``restarts`` = 0):
     the check at the end of the run is left to the caller, and the return is (x, f, settle), ``settle()`` giving the
-    (x, f) that the check would have returned (None in place of settle when nothing is left to check). The
+    (x, f, ∇f) that the check would have returned (None in place of settle when nothing is left to check). The
     run's values decrease, so the settled f is at least the unsettled one.
     """
     x = np.asarray(x0, float).ravel()
@@ -727,19 +727,17 @@ def bfgs_max(fun, x0, *, max_iter=MAX_ITER, restarts=RESTARTS, stable=None, bund
         if stable is not None and pending:
             if defer and not restarts:
                 return x, f, partial(_settled, stable, checked, pending)
-            bad = _first_unstable(stable, pending)
-            if bad is not None:
-                x, f, g = ([checked] + pending)[bad]
+            x, f, g = _settled(stable, checked, pending)
         if f_run0 - f <= ftol * abs(f):
             break  # the restart found nothing new
     return (x, f, None) if defer else (x, f)
 
 
 def _settled(stable, checked, pending):
-    """(x, f) of the run that ended at ``pending[-1]``: its end, or the point before its first unstable one."""
+    """(x, f, ∇f) of the run that ended at ``pending[-1]`` (the points accepted since ``checked``, the last known
+    stable one): its end, or the point before its first unstable one."""
     bad = _first_unstable(stable, pending)
-    x, f, _ = pending[-1] if bad is None else ([checked] + pending)[bad]
-    return x, f
+    return pending[-1] if bad is None else ([checked] + pending)[bad]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1032,7 +1030,7 @@ def _best_settled(probes, keep: int) -> list:
         if p[4] is None:
             out.append(i)
             continue
-        p[2], p[3] = p[4]()
+        p[2], p[3], _ = p[4]()
         p[4] = None
         if math.isfinite(p[3]):
             heapq.heappush(heap, (p[3], i))
